@@ -1,0 +1,2 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Scene schema, USD authoring/loading and validation."""

@@ -1,0 +1,491 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The swarm world: E environments x N Go2 robots in Newton, stepped by MuJoCo.
+
+Robots of one environment share one physics world and collide with each other and with that environment's static
+obstacles; environments never interact. Two layouts:
+
+- ``"shared"``: every environment lives in one Newton world, laid out ``env_spacing`` apart along x. This is the
+  only layout MuJoCo's C engine supports (``backend="mujoco_cpu"``), and it works on the GPU too.
+- ``"worlds"``: one Newton world per environment (MuJoCo-Warp batches them); GPU only. Every environment then
+  has the same static geometry.
+
+The same robot model, PD gains, contact parameters and timestep are used on both backends, so a policy trained on
+the GPU runs unchanged on the CPU path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from warpswarm_kernels import swarm as swarm_kernels
+
+GO2_MJCF = Path(__file__).parent / "assets" / "go2.xml"
+
+LEG_NAMES = ("FL", "FR", "RL", "RR")
+JOINT_NAMES = tuple(f"{leg}_{j}" for leg in LEG_NAMES for j in ("hip", "thigh", "calf"))
+"""Leg joint order used everywhere in warpswarm: FL, FR, RL, RR x (hip, thigh, calf)."""
+
+STANCE_Q = np.array([0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5], dtype=np.float32)
+"""Stance joint angles [rad] in :data:`JOINT_NAMES` order (Unitree's Go2 default pose)."""
+
+STANCE_HEIGHT = 0.295
+"""Settled trunk height [m] at the stance pose under the PD gains of ``go2.xml``."""
+
+SPAWN_HEIGHT = 0.335
+"""Trunk height [m] at which robots are placed on reset (they settle to :data:`STANCE_HEIGHT` within 0.3 s)."""
+
+CONTROL_DT = 1.0 / 60.0
+"""Control period [s]: one :meth:`SwarmWorld.step` advances the simulation by this much."""
+
+TURNOVER_ANGLE = 0.5
+"""Roll or pitch beyond this [rad] counts as a turnover (the paper's definition)."""
+
+FALLEN_HEIGHT = 0.15
+"""A trunk below this height [m] counts as fallen."""
+
+
+class WorldError(ValueError):
+    """Raised for a swarm world that cannot be built as asked (too many robots, unknown backend, ...)."""
+
+
+def default_device() -> str:
+    """``"cuda:0"`` when Warp sees a GPU, else ``"cpu"``."""
+    return "cuda:0" if wp.is_cuda_available() else "cpu"
+
+
+def _make_solver_class():
+    """SolverMuJoCo with a linear-time collision-exclude step for swarms (built lazily: Newton imports are heavy).
+
+    Newton 1.8's ``SolverMuJoCo._find_body_collision_filter_pairs`` enumerates every pair of bodies in the world
+    (O(B^2)), and ``_convert_to_mjc`` then calls ``spec.add_exclude`` once per filtered pair, each call walking
+    the whole ``spec.bodies`` list — cubic overall: 594 s to build 96 Go2s on this CPU. Bodies of different robots
+    never carry Newton collision filters here (robots must collide), so pairs are searched per articulation; and
+    parent-child pairs are dropped because MuJoCo's ``filterparent`` already excludes them. What is left is
+    usually empty, so no ``add_exclude`` call runs.
+    """
+    import newton
+
+    base = newton.solvers.SolverMuJoCo
+
+    class SwarmSolverMuJoCo(base):
+        @staticmethod
+        def _find_body_collision_filter_pairs(model, selected_bodies, colliding_shapes):
+            joint_child = model.joint_child.numpy()
+            joint_parent = model.joint_parent.numpy()
+            body_articulation = np.full(model.body_count, -1, dtype=np.int64)
+            body_articulation[joint_child] = model.joint_articulation.numpy()
+            parent = np.full(model.body_count, -1, dtype=np.int64)
+            parent[joint_child] = joint_parent
+            selected = np.asarray(selected_bodies)
+            pairs = []
+            articulation_of_selected = body_articulation[selected]
+            order = np.argsort(articulation_of_selected, kind="stable")
+            bounds = np.flatnonzero(np.diff(articulation_of_selected[order])) + 1
+            for group in np.split(selected[order], bounds):
+                if len(group) < 2:
+                    continue
+                for a, b in base._find_body_collision_filter_pairs(model, group, colliding_shapes):
+                    if parent[a] != b and parent[b] != a:
+                        pairs.append((a, b))
+            return pairs
+
+    return SwarmSolverMuJoCo
+
+
+@dataclass(frozen=True)
+class SwarmLayout:
+    """Where each robot lives in Newton's flat arrays.
+
+    Attributes:
+        n_envs: number of environments.
+        robots_per_env: robots in each environment.
+        bodies_per_robot: Newton bodies per robot (trunk first).
+        coords_per_robot: joint coordinates per robot (7 free-joint + 12 legs).
+        dofs_per_robot: joint velocities per robot (6 free-joint + 12 legs).
+        robot_env: [n_robots] environment of each robot.
+        env_origin: [n_envs, 3] world position [m] of each environment's frame.
+        trunk_body: [n_robots] Newton body index of each robot's trunk.
+        robot_of_body: [body_count] robot owning each body (-1 for none).
+    """
+
+    n_envs: int
+    robots_per_env: int
+    bodies_per_robot: int
+    coords_per_robot: int
+    dofs_per_robot: int
+    robot_env: np.ndarray
+    env_origin: np.ndarray
+    trunk_body: np.ndarray
+    robot_of_body: np.ndarray
+
+    @property
+    def n_robots(self) -> int:
+        return self.n_envs * self.robots_per_env
+
+
+@dataclass
+class RobotState:
+    """Batched per-robot state, one row per robot; written by :meth:`SwarmWorld.read_state`."""
+
+    pos: wp.array  # [n] vec3, environment frame [m]
+    quat: wp.array  # [n] quat xyzw
+    lin_vel: wp.array  # [n] vec3 world frame [m/s]
+    ang_vel_body: wp.array  # [n] vec3 trunk frame [rad/s]
+    rpy: wp.array  # [n] vec3 [rad]
+    leg_q: wp.array  # [n, 12] [rad]
+    leg_qd: wp.array  # [n, 12] [rad/s]
+
+
+def _add_static_geometry(builder, scene, origin: np.ndarray, shape_cfg) -> None:
+    """Add a scene's static primitives to ``builder`` as world-attached shapes, offset by ``origin``."""
+    prims = scene.static_primitives()
+    o = np.asarray(origin, dtype=np.float64)
+    for c, q, h in zip(prims["box_center"], prims["box_quat"], prims["box_half_extents"], strict=True):
+        xform = wp.transform(wp.vec3(*(c + o)), wp.quat(*q))
+        builder.add_shape_box(body=-1, xform=xform, hx=float(h[0]), hy=float(h[1]), hz=float(h[2]), cfg=shape_cfg)
+    for c, q, r, hh in zip(
+        prims["cyl_center"], prims["cyl_quat"], prims["cyl_radius"], prims["cyl_half_height"], strict=True
+    ):
+        xform = wp.transform(wp.vec3(*(c + o)), wp.quat(*q))
+        builder.add_shape_cylinder(body=-1, xform=xform, radius=float(r), half_height=float(hh), cfg=shape_cfg)
+    if len(prims["mesh_indices"]) > 0:
+        import newton
+
+        mesh = newton.Mesh(np.asarray(prims["mesh_vertices"], dtype=np.float32), np.asarray(prims["mesh_indices"]))
+        builder.add_shape_mesh(body=-1, xform=wp.transform(wp.vec3(*o), wp.quat_identity()), mesh=mesh, cfg=shape_cfg)
+
+
+class SwarmWorld:
+    """E environments x N Go2 robots, stepped at 60 Hz by Newton's MuJoCo solver.
+
+    Args:
+        scene: a :class:`warpswarm.scenes.schema.Scene`, or ``None`` for flat ground with robots on a grid.
+        n_envs: number of environments.
+        robots_per_env: robots per environment.
+        device: Warp device; ``None`` picks the GPU when there is one.
+        backend: ``"mujoco_cpu"`` (MuJoCo's C engine, CPU, shared layout only), ``"mujoco_warp"`` (GPU), or
+            ``"auto"`` (C engine on the CPU, MuJoCo-Warp on the GPU).
+        layout: ``"shared"``, ``"worlds"`` or ``"auto"`` (shared on the CPU, one world per env on the GPU when
+            there are several environments).
+        substeps: physics steps per control step (dt = 1/60/substeps).
+        contact_gap: contact detection gap [m]; Newton's 0.1 m default makes ~55 mostly inactive contacts per robot.
+        grid_spacing: robot spacing [m] on flat ground (``scene=None``).
+        seed: seed of the spawn/goal sampler.
+        solver: MuJoCo constraint solver (``"newton"`` or ``"cg"``); ``None`` picks Newton on the CPU and CG on the
+            GPU (the dense Newton solver scales ~cubically with robots in one world on MuJoCo-Warp).
+    """
+
+    def __init__(
+        self,
+        scene=None,
+        *,
+        n_envs: int = 1,
+        robots_per_env: int = 8,
+        device: str | None = None,
+        backend: str = "auto",
+        layout: str = "auto",
+        substeps: int = 4,
+        contact_gap: float = 0.01,
+        grid_spacing: float = 1.0,
+        seed: int = 0,
+        solver: str | None = None,
+    ):
+        import newton
+
+        if n_envs < 1 or robots_per_env < 1:
+            raise WorldError(f"need at least one environment and one robot, got n_envs={n_envs}, "
+                             f"robots_per_env={robots_per_env}")
+        if substeps < 1:
+            raise WorldError(f"substeps must be >= 1, got {substeps}")
+        self.device = wp.get_device(device or default_device())
+        if backend == "auto":
+            backend = "mujoco_cpu" if self.device.is_cpu else "mujoco_warp"
+        if backend not in ("mujoco_cpu", "mujoco_warp"):
+            raise WorldError(f"unknown backend {backend!r}; choose mujoco_cpu, mujoco_warp or auto")
+        if backend == "mujoco_cpu" and not self.device.is_cpu:
+            raise WorldError("backend mujoco_cpu runs on the CPU device only")
+        if layout == "auto":
+            layout = "worlds" if (backend == "mujoco_warp" and n_envs > 1) else "shared"
+        if layout not in ("shared", "worlds"):
+            raise WorldError(f"unknown layout {layout!r}; choose shared, worlds or auto")
+        if layout == "worlds" and backend == "mujoco_cpu":
+            raise WorldError("MuJoCo's C engine simulates one world only: use layout='shared' on the CPU")
+        if scene is not None and robots_per_env > scene.max_robots:
+            raise WorldError(f"scene {scene.name!r} can spawn at most {scene.max_robots} robots, "
+                             f"asked for {robots_per_env} per environment")
+
+        self.scene = scene
+        self.backend = backend
+        self.layout_kind = layout
+        self.substeps = substeps
+        self.sim_dt = CONTROL_DT / substeps
+        self.rng = np.random.default_rng(seed)
+        self.sim_time = 0.0
+
+        n = n_envs * robots_per_env
+        self.n_robots = n
+        env_origin = self._env_origins(scene, n_envs, robots_per_env, grid_spacing, layout)
+
+        # episode: spawn and goal per robot (environment frame)
+        spawn_xy, spawn_yaw, goal_xy, group = self._sample_all(n_envs, robots_per_env, grid_spacing)
+
+        robot = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
+        robot.rigid_gap = contact_gap
+        robot.add_mjcf(str(GO2_MJCF), enable_self_collisions=True)
+        bodies_per_robot = robot.body_count
+        coords_per_robot = robot.joint_coord_count
+        dofs_per_robot = robot.joint_dof_count
+
+        builder = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+        builder.rigid_gap = contact_gap
+        static_cfg = newton.ModelBuilder.ShapeConfig(gap=contact_gap, mu=0.8)
+        for e in range(n_envs):
+            if layout == "worlds":
+                builder.begin_world()
+            for k in range(robots_per_env):
+                r = e * robots_per_env + k
+                pos = env_origin[e] + np.array([spawn_xy[r, 0], spawn_xy[r, 1], SPAWN_HEIGHT])
+                rot = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(spawn_yaw[r]))
+                builder.add_builder(robot, xform=wp.transform(wp.vec3(*pos), rot))
+            if scene is not None:
+                _add_static_geometry(builder, scene, env_origin[e] if layout == "shared" else np.zeros(3),
+                                     static_cfg)
+            if layout == "worlds":
+                builder.end_world()
+        builder.add_ground_plane(cfg=static_cfg)
+        joint_q = np.asarray(builder.joint_q, dtype=np.float32).reshape(n, coords_per_robot)
+        joint_q[:, 7:] = STANCE_Q
+        builder.joint_q = joint_q.reshape(-1).tolist()
+
+        self.model = builder.finalize(device=self.device)
+        self.layout = SwarmLayout(
+            n_envs=n_envs,
+            robots_per_env=robots_per_env,
+            bodies_per_robot=bodies_per_robot,
+            coords_per_robot=coords_per_robot,
+            dofs_per_robot=dofs_per_robot,
+            robot_env=np.repeat(np.arange(n_envs), robots_per_env),
+            env_origin=env_origin if layout == "shared" else np.zeros_like(env_origin),
+            trunk_body=np.arange(n) * bodies_per_robot,
+            robot_of_body=np.concatenate(
+                [np.repeat(np.arange(n), bodies_per_robot),
+                 np.full(self.model.body_count - n * bodies_per_robot, -1)]),
+        )
+        if self.model.body_count != n * bodies_per_robot:
+            raise WorldError(f"expected {n * bodies_per_robot} bodies, Newton built {self.model.body_count}")
+
+        solver_cls = _make_solver_class()
+        if solver is None:
+            solver = "newton" if backend == "mujoco_cpu" else "cg"
+        per_world = n if layout == "shared" else robots_per_env
+        self.solver = solver_cls(
+            self.model,
+            use_mujoco_cpu=backend == "mujoco_cpu",
+            separate_worlds=layout == "worlds",
+            solver=solver,
+            nconmax=48 * per_world,
+            njmax=216 * per_world,
+            njmax_nnz=216 * per_world * 40,
+        )
+
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+        self.control.joint_target_q.assign(self.state_0.joint_q)
+
+        d = self.device
+        self.env_origin_wp = wp.array(self.layout.env_origin.astype(np.float32), dtype=wp.vec3, device=d)
+        self.robot_env_wp = wp.array(self.layout.robot_env.astype(np.int32), dtype=int, device=d)
+        self.stance_wp = wp.array(STANCE_Q, dtype=float, device=d)
+        self.spawn_xy = spawn_xy
+        self.spawn_yaw = spawn_yaw
+        self.goal_xy = goal_xy
+        self.group = group
+        self.goal_xy_wp = wp.array(goal_xy.astype(np.float32), dtype=wp.vec2, device=d)
+        self._spawn_xy_wp = wp.zeros(n, dtype=wp.vec2, device=d)
+        self._spawn_yaw_wp = wp.zeros(n, dtype=float, device=d)
+        self._reset_mask_wp = wp.zeros(n, dtype=int, device=d)
+        self.robot_state = RobotState(
+            pos=wp.zeros(n, dtype=wp.vec3, device=d),
+            quat=wp.zeros(n, dtype=wp.quat, device=d),
+            lin_vel=wp.zeros(n, dtype=wp.vec3, device=d),
+            ang_vel_body=wp.zeros(n, dtype=wp.vec3, device=d),
+            rpy=wp.zeros(n, dtype=wp.vec3, device=d),
+            leg_q=wp.zeros((n, 12), dtype=float, device=d),
+            leg_qd=wp.zeros((n, 12), dtype=float, device=d),
+        )
+        self.leg_targets = wp.array(np.tile(STANCE_Q, (n, 1)), dtype=float, device=d)
+        self._graph = None
+        self.read_state()
+
+    # ------------------------------------------------------------------ layout and episodes
+    @staticmethod
+    def _env_origins(scene, n_envs: int, robots_per_env: int, grid_spacing: float, layout: str) -> np.ndarray:
+        if scene is not None:
+            lo, hi = np.asarray(scene.bounds()[0]), np.asarray(scene.bounds()[1])
+            width = float(hi[0] - lo[0])
+        else:
+            width = math.ceil(math.sqrt(robots_per_env)) * grid_spacing
+        spacing = width + 20.0  # beyond any depth ray (10 m) and any contact
+        origins = np.zeros((n_envs, 3))
+        if layout == "shared":
+            origins[:, 0] = np.arange(n_envs) * spacing
+        return origins
+
+    def _sample_all(self, n_envs: int, robots_per_env: int, grid_spacing: float):
+        n = n_envs * robots_per_env
+        spawn_xy = np.zeros((n, 2))
+        spawn_yaw = np.zeros(n)
+        goal_xy = np.zeros((n, 2))
+        group = np.zeros(n, dtype=np.int32)
+        for e in range(n_envs):
+            sl = slice(e * robots_per_env, (e + 1) * robots_per_env)
+            if self.scene is None:
+                side = math.ceil(math.sqrt(robots_per_env))
+                k = np.arange(robots_per_env)
+                spawn_xy[sl] = np.stack([(k % side) * grid_spacing, (k // side) * grid_spacing], axis=1)
+                goal_xy[sl] = spawn_xy[sl] + np.array([10.0, 0.0])
+            else:
+                ep = self.scene.sample_episode(robots_per_env, self.rng)
+                spawn_xy[sl], spawn_yaw[sl], goal_xy[sl], group[sl] = ep.spawn_xy, ep.spawn_yaw, ep.goal_xy, ep.group
+        return spawn_xy, spawn_yaw, goal_xy, group
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def state(self):
+        """The current Newton state (always ``state_0`` between control steps)."""
+        return self.state_0
+
+    def set_leg_targets(self, targets: wp.array) -> None:
+        """Set absolute leg joint targets [rad], shape [n_robots, 12] (copied; takes effect at the next step)."""
+        wp.copy(self.leg_targets, targets)
+
+    def _simulate(self) -> None:
+        wp.launch(swarm_kernels.set_leg_targets, dim=(self.n_robots, 12),
+                  inputs=[self.leg_targets, self.layout.coords_per_robot], outputs=[self.control.joint_target_q],
+                  device=self.device)
+        for _ in range(self.substeps):
+            self.solver.step(self.state_0, self.state_1, self.control, None, self.sim_dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        if self.substeps % 2 == 1:
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        self.read_state()
+
+    def step(self) -> None:
+        """Advance every robot by one 60 Hz control step (``substeps`` physics steps) and refresh
+        :attr:`robot_state`. On CUDA the first call captures the step in a CUDA graph; later calls replay it."""
+        if self.device.is_cuda and self._graph is None and wp.get_device(self.device).is_mempool_enabled:
+            self._simulate()  # warm-up: compiles kernels and creates the solver's lazy buffers
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._simulate()
+            self._graph = capture.graph
+            # capture swaps state_0/state_1 an even number of times, so the names still point at the same arrays
+        elif self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._simulate()
+        self.sim_time += CONTROL_DT
+
+    def read_state(self) -> RobotState:
+        """Gather base pose/velocity and leg joints of every robot into :attr:`robot_state` (one launch)."""
+        lay = self.layout
+        rs = self.robot_state
+        wp.launch(
+            swarm_kernels.read_robot_state,
+            dim=self.n_robots,
+            inputs=[self.state_0.joint_q, self.state_0.joint_qd, lay.coords_per_robot, lay.dofs_per_robot,
+                    self.env_origin_wp, self.robot_env_wp],
+            outputs=[rs.pos, rs.quat, rs.lin_vel, rs.ang_vel_body, rs.rpy, rs.leg_q, rs.leg_qd],
+            device=self.device,
+        )
+        return rs
+
+    # ------------------------------------------------------------------ resets
+    def reset_robots(self, robots: np.ndarray) -> None:
+        """Reset the given robots (indices or a boolean mask over robots) individually: fresh spawn clear of the
+        other robots of their environment, fresh goal, stance posture, at rest. The model is not rebuilt."""
+        robots = np.asarray(robots)
+        idx = np.flatnonzero(robots) if robots.dtype == bool else robots.astype(np.int64)
+        if idx.size == 0:
+            return
+        pos = self.robot_state.pos.numpy()[:, :2]
+        lay = self.layout
+        for e in np.unique(lay.robot_env[idx]):
+            in_env = np.arange(e * lay.robots_per_env, (e + 1) * lay.robots_per_env)
+            sel = idx[lay.robot_env[idx] == e]
+            local = sel - e * lay.robots_per_env
+            if self.scene is None:
+                self.goal_xy[sel] = self.spawn_xy[sel] + np.array([10.0, 0.0])
+                continue
+            keep = np.setdiff1d(in_env, sel)
+            ep = self.scene.resample(self._episode_view(e), local, self.rng, occupied_xy=pos[keep])
+            self.spawn_xy[sel], self.spawn_yaw[sel] = ep.spawn_xy[local], ep.spawn_yaw[local]
+            self.goal_xy[sel], self.group[sel] = ep.goal_xy[local], ep.group[local]
+        mask = np.zeros(self.n_robots, dtype=np.int32)
+        mask[idx] = 1
+        self._reset_mask_wp.assign(mask)
+        self._spawn_xy_wp.assign(self.spawn_xy.astype(np.float32))
+        self._spawn_yaw_wp.assign(self.spawn_yaw.astype(np.float32))
+        self.goal_xy_wp.assign(self.goal_xy.astype(np.float32))
+        wp.launch(
+            swarm_kernels.reset_robots,
+            dim=self.n_robots,
+            inputs=[self._reset_mask_wp, self._spawn_xy_wp, self._spawn_yaw_wp, SPAWN_HEIGHT, self.stance_wp,
+                    self.env_origin_wp, self.robot_env_wp, lay.coords_per_robot, lay.dofs_per_robot],
+            outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.control.joint_target_q],
+            device=self.device,
+        )
+        lt = self.leg_targets.numpy()
+        lt[idx] = STANCE_Q
+        self.leg_targets.assign(lt)
+        self.read_state()
+
+    def _episode_view(self, env: int):
+        from warpswarm.scenes.schema import Episode
+
+        sl = slice(env * self.layout.robots_per_env, (env + 1) * self.layout.robots_per_env)
+        return Episode(spawn_xy=self.spawn_xy[sl].copy(), spawn_yaw=self.spawn_yaw[sl].copy(),
+                       goal_xy=self.goal_xy[sl].copy(), group=self.group[sl].copy())
+
+    # ------------------------------------------------------------------ status
+    def turned_over(self) -> np.ndarray:
+        """[n_robots] bool: roll or pitch beyond :data:`TURNOVER_ANGLE`, or trunk below :data:`FALLEN_HEIGHT`."""
+        rpy = self.robot_state.rpy.numpy()
+        z = self.robot_state.pos.numpy()[:, 2]
+        return (np.abs(rpy[:, 0]) > TURNOVER_ANGLE) | (np.abs(rpy[:, 1]) > TURNOVER_ANGLE) | (z < FALLEN_HEIGHT)
+
+    def reached_goal(self) -> np.ndarray:
+        """[n_robots] bool: the robot's trunk is inside its goal region (flat ground: within 0.5 m of the goal)."""
+        xy = self.robot_state.pos.numpy()[:, :2]
+        if self.scene is None:
+            return np.linalg.norm(xy - self.goal_xy, axis=1) < 0.5
+        return self.scene.in_goal(xy, self.group)
+
+    def robot_contacts(self):
+        """MuJoCo contacts between geoms of different robots: (robot_a, robot_b, signed distance [m]) arrays.
+
+        Negative distance is interpenetration. CPU backend only (reads MuJoCo's ``MjData`` directly).
+        """
+        if self.backend != "mujoco_cpu":
+            raise WorldError("robot_contacts() reads MuJoCo's C data and needs backend='mujoco_cpu'")
+        m, dta = self.solver.mj_model, self.solver.mj_data
+        ncon = dta.ncon
+        if ncon == 0:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+        geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1)
+        dist = np.asarray(dta.contact.dist[:ncon])
+        body = m.geom_bodyid[geom]
+        mjc_to_newton = self.solver.mjc_body_to_newton.numpy()[0]
+        newton_body = mjc_to_newton[body]
+        robot = np.where(newton_body >= 0, self.layout.robot_of_body[np.maximum(newton_body, 0)], -1)
+        both = (robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])
+        return robot[both, 0], robot[both, 1], dist[both]
