@@ -3,7 +3,7 @@
   <option timestep="0.004166667" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <default>
     <joint damping="0.1" armature="0.01"/>
-    <geom friction="0.8 0.02 0.01" condim="3"/>
+    <geom friction="0.8 0.02 0.01" condim="3" solref="0.01 1"/>
   </default>
   <worldbody>
     <body name="trunk" pos="0 0 0.33499999999999996">

@@ -79,7 +79,7 @@ def build_mjcf() -> str:
         '  <option timestep="0.004166667" integrator="implicitfast" cone="elliptic" impratio="10"/>',
         "  <default>",
         f'    <joint damping="0.1" armature="{ARMATURE}"/>',
-        '    <geom friction="0.8 0.02 0.01" condim="3"/>',
+        '    <geom friction="0.8 0.02 0.01" condim="3" solref="0.01 1"/>',
         "  </default>",
         "  <worldbody>",
         f'    <body name="trunk" pos="0 0 {STANCE_HEIGHT + 0.04}">',
