@@ -145,18 +145,17 @@ def _add_static_geometry(builder, scene, origin: np.ndarray, shape_cfg) -> None:
     """Add a scene's static primitives to ``builder`` as world-attached shapes, offset by ``origin``."""
     prims = scene.static_primitives()
     o = np.asarray(origin, dtype=np.float64)
-    for c, q, h in zip(prims["box_center"], prims["box_quat"], prims["box_half_extents"], strict=True):
+    for c, q, h in zip(prims.box_centers, prims.box_quats, prims.box_half_extents, strict=True):
         xform = wp.transform(wp.vec3(*(c + o)), wp.quat(*q))
         builder.add_shape_box(body=-1, xform=xform, hx=float(h[0]), hy=float(h[1]), hz=float(h[2]), cfg=shape_cfg)
-    for c, q, r, hh in zip(
-        prims["cyl_center"], prims["cyl_quat"], prims["cyl_radius"], prims["cyl_half_height"], strict=True
-    ):
+    for c, q, r, hh in zip(prims.cylinder_centers, prims.cylinder_quats, prims.cylinder_radii,
+                           prims.cylinder_half_heights, strict=True):
         xform = wp.transform(wp.vec3(*(c + o)), wp.quat(*q))
         builder.add_shape_cylinder(body=-1, xform=xform, radius=float(r), half_height=float(hh), cfg=shape_cfg)
-    if len(prims["mesh_indices"]) > 0:
+    if len(prims.mesh_indices) > 0:
         import newton
 
-        mesh = newton.Mesh(np.asarray(prims["mesh_vertices"], dtype=np.float32), np.asarray(prims["mesh_indices"]))
+        mesh = newton.Mesh(np.asarray(prims.mesh_vertices, dtype=np.float32), np.asarray(prims.mesh_indices))
         builder.add_shape_mesh(body=-1, xform=wp.transform(wp.vec3(*o), wp.quat_identity()), mesh=mesh, cfg=shape_cfg)
 
 
@@ -164,7 +163,8 @@ class SwarmWorld:
     """E environments x N Go2 robots, stepped at 60 Hz by Newton's MuJoCo solver.
 
     Args:
-        scene: a :class:`warpswarm.scenes.schema.Scene`, or ``None`` for flat ground with robots on a grid.
+        scene: a :class:`warpswarm.scenes.schema.Scene` used by every environment, a list of scenes (one per
+            environment; shared layout only), or ``None`` for flat ground with robots on a grid.
         n_envs: number of environments.
         robots_per_env: robots per environment.
         device: Warp device; ``None`` picks the GPU when there is one.
@@ -215,11 +215,23 @@ class SwarmWorld:
             raise WorldError(f"unknown layout {layout!r}; choose shared, worlds or auto")
         if layout == "worlds" and backend == "mujoco_cpu":
             raise WorldError("MuJoCo's C engine simulates one world only: use layout='shared' on the CPU")
-        if scene is not None and robots_per_env > scene.max_robots:
-            raise WorldError(f"scene {scene.name!r} can spawn at most {scene.max_robots} robots, "
-                             f"asked for {robots_per_env} per environment")
+        if isinstance(scene, (list, tuple)):
+            if len(scene) != n_envs:
+                raise WorldError(f"got {len(scene)} scenes for {n_envs} environments")
+            scenes = list(scene)
+        else:
+            scenes = [scene] * n_envs
+        if any(s is None for s in scenes) and any(s is not None for s in scenes):
+            raise WorldError("mix of flat-ground (None) and scene environments is not supported")
+        if layout == "worlds" and len({id(s) for s in scenes}) > 1:
+            raise WorldError("layout='worlds' needs the same scene in every environment; use layout='shared'")
+        for s in scenes:
+            if s is not None and robots_per_env > s.max_robots:
+                raise WorldError(f"scene {s.name!r} can spawn at most {s.max_robots} robots, "
+                                 f"asked for {robots_per_env} per environment")
 
-        self.scene = scene
+        self.scenes = scenes
+        self.scene = scenes[0]
         self.backend = backend
         self.layout_kind = layout
         self.substeps = substeps
@@ -229,7 +241,7 @@ class SwarmWorld:
 
         n = n_envs * robots_per_env
         self.n_robots = n
-        env_origin = self._env_origins(scene, n_envs, robots_per_env, grid_spacing, layout)
+        env_origin = self._env_origins(scenes, n_envs, robots_per_env, grid_spacing, layout)
 
         # episode: spawn and goal per robot (environment frame)
         spawn_xy, spawn_yaw, goal_xy, group = self._sample_all(n_envs, robots_per_env, grid_spacing)
@@ -254,8 +266,8 @@ class SwarmWorld:
                 pos = env_origin[e] + np.array([spawn_xy[r, 0], spawn_xy[r, 1], SPAWN_HEIGHT])
                 rot = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(spawn_yaw[r]))
                 builder.add_builder(robot, xform=wp.transform(wp.vec3(*pos), rot))
-            if scene is not None:
-                _add_static_geometry(builder, scene, env_origin[e] if layout == "shared" else np.zeros(3),
+            if scenes[e] is not None:
+                _add_static_geometry(builder, scenes[e], env_origin[e] if layout == "shared" else np.zeros(3),
                                      static_cfg)
             if layout == "worlds":
                 builder.end_world()
@@ -328,16 +340,18 @@ class SwarmWorld:
 
     # ------------------------------------------------------------------ layout and episodes
     @staticmethod
-    def _env_origins(scene, n_envs: int, robots_per_env: int, grid_spacing: float, layout: str) -> np.ndarray:
-        if scene is not None:
-            lo, hi = np.asarray(scene.bounds()[0]), np.asarray(scene.bounds()[1])
-            width = float(hi[0] - lo[0])
-        else:
-            width = math.ceil(math.sqrt(robots_per_env)) * grid_spacing
-        spacing = width + 20.0  # beyond any depth ray (10 m) and any contact
+    def _env_origins(scenes, n_envs: int, robots_per_env: int, grid_spacing: float, layout: str) -> np.ndarray:
+        """Environment frames along x, each env's bounds plus 20 m apart (beyond any depth ray or contact)."""
+        lo = np.zeros(n_envs)
+        hi = np.full(n_envs, math.ceil(math.sqrt(robots_per_env)) * grid_spacing)
+        for e, s in enumerate(scenes):
+            if s is not None:
+                b_lo, b_hi = s.bounds()
+                lo[e], hi[e] = float(np.asarray(b_lo)[0]), float(np.asarray(b_hi)[0])
         origins = np.zeros((n_envs, 3))
         if layout == "shared":
-            origins[:, 0] = np.arange(n_envs) * spacing
+            for e in range(1, n_envs):
+                origins[e, 0] = origins[e - 1, 0] + hi[e - 1] - lo[e] + 20.0
         return origins
 
     def _sample_all(self, n_envs: int, robots_per_env: int, grid_spacing: float):
@@ -345,18 +359,35 @@ class SwarmWorld:
         spawn_xy = np.zeros((n, 2))
         spawn_yaw = np.zeros(n)
         goal_xy = np.zeros((n, 2))
-        group = np.zeros(n, dtype=np.int32)
+        group = np.zeros(n, dtype=np.int64)
+        self.episodes = [None] * n_envs
         for e in range(n_envs):
             sl = slice(e * robots_per_env, (e + 1) * robots_per_env)
-            if self.scene is None:
+            if self.scenes[e] is None:
                 side = math.ceil(math.sqrt(robots_per_env))
                 k = np.arange(robots_per_env)
                 spawn_xy[sl] = np.stack([(k % side) * grid_spacing, (k // side) * grid_spacing], axis=1)
                 goal_xy[sl] = spawn_xy[sl] + np.array([10.0, 0.0])
             else:
-                ep = self.scene.sample_episode(robots_per_env, self.rng)
+                ep = self.scenes[e].sample_episode(robots_per_env, self.rng)
+                self.episodes[e] = ep
                 spawn_xy[sl], spawn_yaw[sl], goal_xy[sl], group[sl] = ep.spawn_xy, ep.spawn_yaw, ep.goal_xy, ep.group
         return spawn_xy, spawn_yaw, goal_xy, group
+
+    def target_direction(self) -> np.ndarray:
+        """[n_robots, 2] unit direction of each robot's target velocity at its current position (toward its goal,
+        or the scene's fixed direction for that group)."""
+        xy = self.robot_state.pos.numpy()[:, :2]
+        out = np.zeros((self.n_robots, 2))
+        per = self.layout.robots_per_env
+        for e, ep in enumerate(self.episodes):
+            sl = slice(e * per, (e + 1) * per)
+            if ep is None:
+                d = self.goal_xy[sl] - xy[sl]
+                out[sl] = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+            else:
+                out[sl] = ep.target_direction(xy[sl])
+        return out
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -420,14 +451,14 @@ class SwarmWorld:
         pos = self.robot_state.pos.numpy()[:, :2]
         lay = self.layout
         for e in np.unique(lay.robot_env[idx]):
-            in_env = np.arange(e * lay.robots_per_env, (e + 1) * lay.robots_per_env)
+            sl = slice(e * lay.robots_per_env, (e + 1) * lay.robots_per_env)
             sel = idx[lay.robot_env[idx] == e]
-            local = sel - e * lay.robots_per_env
-            if self.scene is None:
+            if self.scenes[e] is None:
                 self.goal_xy[sel] = self.spawn_xy[sel] + np.array([10.0, 0.0])
                 continue
-            keep = np.setdiff1d(in_env, sel)
-            ep = self.scene.resample(self._episode_view(e), local, self.rng, occupied_xy=pos[keep])
+            local = sel - e * lay.robots_per_env
+            ep = self.scenes[e].resample(self.episodes[e], local, self.rng, occupied_xy=pos[sl])
+            self.episodes[e] = ep
             self.spawn_xy[sel], self.spawn_yaw[sel] = ep.spawn_xy[local], ep.spawn_yaw[local]
             self.goal_xy[sel], self.group[sel] = ep.goal_xy[local], ep.group[local]
         mask = np.zeros(self.n_robots, dtype=np.int32)
@@ -449,13 +480,6 @@ class SwarmWorld:
         self.leg_targets.assign(lt)
         self.read_state()
 
-    def _episode_view(self, env: int):
-        from warpswarm.scenes.schema import Episode
-
-        sl = slice(env * self.layout.robots_per_env, (env + 1) * self.layout.robots_per_env)
-        return Episode(spawn_xy=self.spawn_xy[sl].copy(), spawn_yaw=self.spawn_yaw[sl].copy(),
-                       goal_xy=self.goal_xy[sl].copy(), group=self.group[sl].copy())
-
     # ------------------------------------------------------------------ status
     def turned_over(self) -> np.ndarray:
         """[n_robots] bool: roll or pitch beyond :data:`TURNOVER_ANGLE`, or trunk below :data:`FALLEN_HEIGHT`."""
@@ -468,7 +492,12 @@ class SwarmWorld:
         xy = self.robot_state.pos.numpy()[:, :2]
         if self.scene is None:
             return np.linalg.norm(xy - self.goal_xy, axis=1) < 0.5
-        return self.scene.in_goal(xy, self.group)
+        out = np.zeros(self.n_robots, dtype=bool)
+        per = self.layout.robots_per_env
+        for e, s in enumerate(self.scenes):
+            sl = slice(e * per, (e + 1) * per)
+            out[sl] = s.in_goal(xy[sl], self.group[sl])
+        return out
 
     def robot_contacts(self):
         """MuJoCo contacts between geoms of different robots: (robot_a, robot_b, signed distance [m]) arrays.
