@@ -1,0 +1,198 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Closed-loop rollouts: the navigation policy (15 Hz) commands the locomotion policy (60 Hz), which drives the
+Newton swarm. Shared by evaluation, recording and the training loops.
+
+All per-robot quantities are torch tensors on the world's device, read zero-copy from the world's Warp arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import warp as wp
+
+from warpswarm.world import CONTROL_DT, STANCE_Q, SwarmWorld
+
+FOOT_BODY_OFFSETS = (4, 8, 12, 16)
+"""Offsets of the FL, FR, RL, RR foot bodies inside each robot's block of 17 Newton bodies."""
+
+NAV_EVERY = 4
+"""The navigation policy runs every 4th control step: 15 Hz against the 60 Hz locomotion policy."""
+
+
+@dataclass
+class RobotTensors:
+    """Torch views (no copies) of :class:`warpswarm.world.RobotState` plus derived quantities."""
+
+    pos: torch.Tensor  # [n, 3] env frame [m]
+    quat: torch.Tensor  # [n, 4] xyzw
+    lin_vel: torch.Tensor  # [n, 3] world [m/s]
+    ang_vel_body: torch.Tensor  # [n, 3] [rad/s]
+    rpy: torch.Tensor  # [n, 3] [rad]
+    leg_q: torch.Tensor  # [n, 12] [rad]
+    leg_qd: torch.Tensor  # [n, 12] [rad/s]
+
+    @property
+    def yaw(self) -> torch.Tensor:
+        return self.rpy[:, 2]
+
+
+def robot_tensors(world: SwarmWorld) -> RobotTensors:
+    """Zero-copy torch views of the world's batched robot state (refreshed in place by every step)."""
+    rs = world.robot_state
+    return RobotTensors(
+        pos=wp.to_torch(rs.pos), quat=wp.to_torch(rs.quat), lin_vel=wp.to_torch(rs.lin_vel),
+        ang_vel_body=wp.to_torch(rs.ang_vel_body), rpy=wp.to_torch(rs.rpy), leg_q=wp.to_torch(rs.leg_q),
+        leg_qd=wp.to_torch(rs.leg_qd),
+    )
+
+
+def foot_positions(world: SwarmWorld) -> torch.Tensor:
+    """[n, 4, 3] foot-sphere centres in each robot's environment frame [m] (copied from ``state.body_q``)."""
+    lay = world.layout
+    body_q = wp.to_torch(world.state.body_q).view(world.n_robots, lay.bodies_per_robot, 7)
+    idx = torch.tensor(FOOT_BODY_OFFSETS, device=body_q.device)
+    feet = body_q[:, idx, :]
+    from warpswarm.policies import quat_rotate
+
+    offset = torch.tensor([-0.002, 0.0, 0.0], device=body_q.device).expand(feet.shape[0], 4, 3)
+    centre = feet[..., :3] + quat_rotate(feet[..., 3:], offset)
+    origin = torch.as_tensor(lay.env_origin[lay.robot_env], dtype=centre.dtype, device=centre.device)
+    return centre - origin[:, None, :]
+
+
+class PolicyDriver:
+    """Runs the policy stack on a world: call :meth:`act` before every :meth:`SwarmWorld.step`.
+
+    Args:
+        world: the swarm.
+        loco: a :class:`warpswarm.policies.LocoPolicy`, or ``None`` to hold the stance pose.
+        nav: a :class:`warpswarm.policies.NavPolicy`, or ``None`` to command the straight target velocity.
+        sensor: the :class:`warpswarm.sensor.DepthSensor` (built when ``nav`` is given and this is ``None``).
+        max_speed: [n] per-robot maximum speed [m/s], or a scalar; default the scene's target speed.
+        seed: seed of the gait clocks.
+    """
+
+    def __init__(self, world: SwarmWorld, *, loco=None, nav=None, sensor=None, max_speed=None, seed: int = 0,
+                 gait_freq: tuple[float, float] = (1.7, 2.5)):
+        from warpswarm.gait import TrotGait
+
+        self.world = world
+        self.device = wp.device_to_torch(world.device)
+        self.loco = loco.to(self.device).eval() if loco is not None else None
+        self.nav = nav.to(self.device).eval() if nav is not None else None
+        n = world.n_robots
+        gen = torch.Generator(device=self.device)
+        gen.manual_seed(seed)
+        self.gait = TrotGait(n, freq_range=gait_freq, device=self.device, generator=gen)
+        speed = max_speed if max_speed is not None else (world.scene.target_speed if world.scene else 1.0)
+        self.max_speed = torch.as_tensor(speed, dtype=torch.float32, device=self.device).expand(n).clone()
+        self.robot = robot_tensors(world)
+        if self.nav is not None and sensor is None:
+            sensor = make_sensor(world)
+        self.sensor = sensor
+        self.hidden = self.nav.init_hidden(n, device=self.device) if self.nav is not None else None
+        self.cmd_vel_yaw = torch.zeros(n, 2, device=self.device)
+        self.cmd_yaw_rate = torch.zeros(n, device=self.device)
+        self.cmd_heading = self.robot.yaw.clone()
+        self.frame = 0
+
+    @classmethod
+    def from_checkpoints(cls, world: SwarmWorld, *, nav: str | None = None, loco: str | None = None, **kw):
+        """Load policies from checkpoint files (``loco`` defaults to the committed trained policy)."""
+        from warpswarm.checkpoints import load_loco_policy, load_nav_policy
+
+        loco_policy = load_loco_policy(loco)
+        nav_policy = load_nav_policy(nav) if nav is not None else None
+        return cls(world, loco=loco_policy, nav=nav_policy, **kw)
+
+    # ------------------------------------------------------------------ pieces
+    def target_velocity(self) -> torch.Tensor:
+        """[n, 2] world-frame target velocity: toward the goal (slowing within ``max_speed`` m of it), or the
+        scene's fixed direction, at the robot's maximum speed."""
+        direction = torch.as_tensor(self.world.target_direction(), dtype=torch.float32, device=self.device)
+        goal = torch.as_tensor(self.world.goal_xy, dtype=torch.float32, device=self.device)
+        dist = torch.linalg.vector_norm(goal - self.robot.pos[:, :2], dim=-1)
+        speed = torch.minimum(dist, self.max_speed)
+        return direction * speed.unsqueeze(-1)
+
+    def nav_inputs(self):
+        """(depth [n,1,12,16] normalised, obs [n,9]) for the navigation policy."""
+        from warpswarm.camera import NORMALIZE_FAR, NORMALIZE_NEAR
+        from warpswarm.policies import nav_observation, quat_rotate_inverse
+
+        depth = wp.to_torch(self.sensor.render(self.world.state)).unsqueeze(1)
+        # warpswarm.camera.normalize_depth's formula, applied to the zero-copy torch view
+        depth_n = 3.0 / torch.clamp(depth, min=NORMALIZE_NEAR, max=NORMALIZE_FAR) - 0.6
+        r = self.robot
+        up = quat_rotate_inverse(r.quat, torch.tensor([0.0, 0.0, 1.0], device=self.device).expand(r.quat.shape[0], 3))
+        yaw_rate = r.ang_vel_body[:, 2]
+        obs = nav_observation(self.target_velocity(), self.max_speed, r.lin_vel, r.yaw, yaw_rate, up)
+        return depth_n, obs
+
+    def loco_inputs(self) -> torch.Tensor:
+        """[n, 35] locomotion observation for the current commands."""
+        from warpswarm.policies import loco_observation, wrap_angle
+
+        r = self.robot
+        return loco_observation(self.gait.phase, self.cmd_vel_yaw, self.cmd_yaw_rate,
+                                wrap_angle(self.cmd_heading - r.yaw), r.ang_vel_body, r.rpy[:, :2], r.leg_q,
+                                r.leg_qd)
+
+    def straight_command(self) -> None:
+        """Command the target velocity directly (no navigation policy), heading along it."""
+        from warpswarm.policies import world_to_yaw_frame
+
+        tv = self.target_velocity()
+        self.cmd_vel_yaw = world_to_yaw_frame(tv, self.robot.yaw)
+        self.cmd_heading = torch.atan2(tv[:, 1], tv[:, 0])
+        self.cmd_yaw_rate = torch.clamp(
+            torch.remainder(self.cmd_heading - self.robot.yaw + math.pi, 2 * math.pi) - math.pi, -1.0, 1.0)
+
+    @torch.no_grad()
+    def act(self) -> None:
+        """Compute this control step's leg targets (and, every 4th step, new navigation commands)."""
+        if self.frame % NAV_EVERY == 0:
+            if self.nav is not None:
+                from warpswarm.policies import nav_command
+
+                depth, obs = self.nav_inputs()
+                out, self.hidden = self.nav(depth, obs, self.hidden)
+                cmd = nav_command(out, self.robot.yaw, self.max_speed)
+                self.cmd_vel_yaw, self.cmd_yaw_rate, self.cmd_heading = cmd.vel_yaw_frame, cmd.yaw_rate, cmd.heading
+            else:
+                self.straight_command()
+        if self.loco is not None:
+            targets = self.loco.joint_targets(self.loco(self.loco_inputs()))
+        else:
+            targets = torch.as_tensor(STANCE_Q, device=self.device).expand(self.world.n_robots, 12)
+        self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
+        self.gait.advance(CONTROL_DT)
+        self.frame += 1
+
+    def reset(self, robots: np.ndarray) -> None:
+        """Reset policy-side state (GRU, gait clock, commands) of the given robots after a world reset."""
+        idx = torch.as_tensor(np.flatnonzero(robots) if np.asarray(robots).dtype == bool else robots,
+                              dtype=torch.long, device=self.device)
+        if idx.numel() == 0:
+            return
+        if self.hidden is not None:
+            self.hidden[idx] = 0.0
+        self.gait.reset(idx)
+        self.cmd_vel_yaw[idx] = 0.0
+        self.cmd_yaw_rate[idx] = 0.0
+        self.cmd_heading[idx] = self.robot.yaw[idx]
+
+
+def make_sensor(world: SwarmWorld, camera=None):
+    """A :class:`warpswarm.sensor.DepthSensor` for every robot of ``world`` (static geometry from its scenes)."""
+    from warpswarm.camera import CameraConfig
+    from warpswarm.sensor import DepthSensor
+
+    lay = world.layout
+    static = [s.static_primitives() if s is not None else None for s in world.scenes]
+    return DepthSensor(world.model, lay.trunk_body, lay.robot_env, lay.robot_of_body, static,
+                       camera=camera or CameraConfig(), device=str(world.device), env_origin=lay.env_origin)
