@@ -16,7 +16,9 @@ def test_scene_builds_spawns_and_steps(path):
     from warpswarm.scenes.usd import load_scene
 
     scene = load_scene(path)
-    n = scene.default_robots
+    # The maze's default is its 512-robot experiment; on the 2-core CI machine the physics smoke test uses the
+    # paper's smallest maze swarm (128). Spawning all 512 is covered by tests/test_scenes.py.
+    n = min(scene.default_robots, 128)
     world = SwarmWorld(scene, robots_per_env=n, device="cpu", seed=1)
     assert world.n_robots == n
     pos = world.robot_state.pos.numpy()

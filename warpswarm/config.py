@@ -81,9 +81,9 @@ class SimConfig:
     """Warp/torch device: ``cpu``, ``cuda``, ``cuda:N``, or ``auto`` (``cuda:0`` when CUDA exists, else ``cpu``)."""
     solver: Literal["auto", "mujoco_cpu", "mujoco_warp"] = "auto"
     """Forward engine: MuJoCo C on the CPU, MuJoCo-Warp, or ``auto`` (MuJoCo C on CPU devices, Warp on CUDA)."""
-    constraint_solver: Literal["cg", "newton"] = "cg"
-    """MuJoCo(-Warp) constraint solver; CG is matrix-free and scaled ~linearly to 96 robots in one world, Newton's
-    dense nv x nv factorisation ~cubically (reference/NOTES.md, measured)."""
+    constraint_solver: Literal["auto", "cg", "newton"] = "auto"
+    """MuJoCo constraint solver; ``auto`` picks Newton's method on MuJoCo's C engine (sparse, fast there) and CG on
+    MuJoCo-Warp, where the dense nv x nv Newton factorisation grows ~cubically with robots in one world (NOTES.md)."""
     contact_gap: float = 0.01
     """Contact detection gap [m]; the 0.1 m default made ~55 mostly inactive contacts per robot (NOTES.md)."""
     nconmax_per_robot: int = 48

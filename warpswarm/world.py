@@ -368,6 +368,7 @@ class SwarmWorld:
                 k = np.arange(robots_per_env)
                 spawn_xy[sl] = np.stack([(k % side) * grid_spacing, (k // side) * grid_spacing], axis=1)
                 goal_xy[sl] = spawn_xy[sl] + np.array([10.0, 0.0])
+                self._grid_xy = spawn_xy[sl].copy()
             else:
                 ep = self.scenes[e].sample_episode(robots_per_env, self.rng)
                 self.episodes[e] = ep
@@ -441,20 +442,29 @@ class SwarmWorld:
         return rs
 
     # ------------------------------------------------------------------ resets
-    def reset_robots(self, robots: np.ndarray) -> None:
+    def reset_robots(self, robots: np.ndarray, xy: np.ndarray | None = None, yaw: np.ndarray | None = None) -> None:
         """Reset the given robots (indices or a boolean mask over robots) individually: fresh spawn clear of the
-        other robots of their environment, fresh goal, stance posture, at rest. The model is not rebuilt."""
+        other robots of their environment, fresh goal, stance posture, at rest. The model is not rebuilt.
+
+        Args:
+            robots: indices or a boolean mask.
+            xy: optional [k, 2] explicit spawn positions (environment frame) [m] instead of sampled ones.
+            yaw: optional [k] explicit headings [rad] (with ``xy``).
+        """
         robots = np.asarray(robots)
         idx = np.flatnonzero(robots) if robots.dtype == bool else robots.astype(np.int64)
         if idx.size == 0:
             return
         pos = self.robot_state.pos.numpy()[:, :2]
         lay = self.layout
-        for e in np.unique(lay.robot_env[idx]):
+        if xy is not None:
+            self.spawn_xy[idx] = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+            self.spawn_yaw[idx] = np.zeros(idx.size) if yaw is None else np.asarray(yaw, dtype=np.float64)
+        for e in (np.unique(lay.robot_env[idx]) if xy is None else ()):
             sl = slice(e * lay.robots_per_env, (e + 1) * lay.robots_per_env)
             sel = idx[lay.robot_env[idx] == e]
             if self.scenes[e] is None:
-                self.goal_xy[sel] = self.spawn_xy[sel] + np.array([10.0, 0.0])
+                self._respawn_flat(sel, pos, sl)
                 continue
             local = sel - e * lay.robots_per_env
             ep = self.scenes[e].resample(self.episodes[e], local, self.rng, occupied_xy=pos[sl])
@@ -478,6 +488,68 @@ class SwarmWorld:
         lt = self.leg_targets.numpy()
         lt[idx] = STANCE_Q
         self.leg_targets.assign(lt)
+        self.read_state()
+
+    def _respawn_flat(self, sel: np.ndarray, pos: np.ndarray, env_slice: slice) -> None:
+        """Flat ground: respawn each robot at its grid spot, or at a random free spot of the grid's area when
+        another robot stands within 0.8 m of it."""
+        occupied = pos[env_slice].copy()
+        base = env_slice.start
+        grid = self._grid_xy
+        lo, hi = grid.min(axis=0) - 1.0, grid.max(axis=0) + 1.0
+        for r in sel:
+            others = np.delete(occupied, r - base, axis=0)
+            cand = grid[r - base]
+            for _ in range(200):
+                if others.size == 0 or np.min(np.linalg.norm(others - cand, axis=1)) > 0.8:
+                    break
+                cand = self.rng.uniform(lo, hi)
+            self.spawn_xy[r] = cand
+            self.spawn_yaw[r] = self.rng.uniform(-math.pi, math.pi)
+            occupied[r - base] = cand
+            self.goal_xy[r] = cand + np.array([10.0, 0.0])
+
+    # ------------------------------------------------------------------ checkpointing
+    def sim_state(self) -> dict:
+        """Everything needed to continue this simulation exactly (for checkpoints): Newton state and targets,
+        episodes, sampler RNG and, on the C engine, MuJoCo's warm start."""
+        out = {
+            "joint_q": self.state_0.joint_q.numpy().copy(),
+            "joint_qd": self.state_0.joint_qd.numpy().copy(),
+            "joint_target_q": self.control.joint_target_q.numpy().copy(),
+            "leg_targets": self.leg_targets.numpy().copy(),
+            "spawn_xy": self.spawn_xy.copy(), "spawn_yaw": self.spawn_yaw.copy(),
+            "goal_xy": self.goal_xy.copy(), "group": self.group.copy(),
+            "episodes": list(self.episodes), "rng": self.rng.bit_generator.state, "sim_time": self.sim_time,
+        }
+        if self.backend == "mujoco_cpu":
+            d = self.solver.mj_data
+            out["mj"] = {k: getattr(d, k).copy() for k in ("qpos", "qvel", "qacc_warmstart", "act", "ctrl")}
+            out["mj"]["time"] = float(d.time)
+        return out
+
+    def load_sim_state(self, saved: dict) -> None:
+        """Restore a :meth:`sim_state` snapshot into this (identically built) world."""
+        self.state_0.joint_q.assign(saved["joint_q"])
+        self.state_0.joint_qd.assign(saved["joint_qd"])
+        self.control.joint_target_q.assign(saved["joint_target_q"])
+        self.leg_targets.assign(saved["leg_targets"])
+        self.spawn_xy[:], self.spawn_yaw[:] = saved["spawn_xy"], saved["spawn_yaw"]
+        self.goal_xy[:], self.group[:] = saved["goal_xy"], saved["group"]
+        self.goal_xy_wp.assign(self.goal_xy.astype(np.float32))
+        self.episodes = list(saved["episodes"])
+        self.rng.bit_generator.state = saved["rng"]
+        self.sim_time = saved["sim_time"]
+        if "mj" in saved and self.backend == "mujoco_cpu":
+            d = self.solver.mj_data
+            for k, v in saved["mj"].items():
+                if k == "time":
+                    d.time = v
+                else:
+                    getattr(d, k)[:] = v
+        import newton
+
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
         self.read_state()
 
     # ------------------------------------------------------------------ status

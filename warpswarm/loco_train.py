@@ -1,0 +1,410 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Locomotion training (paper Supp. Table 1 and section 3): Newton simulates the full Go2 forward; the loss is
+differentiated through the single-rigid-body surrogate pinned to the simulated base by detached residuals.
+
+One optimisation step = ``sim_steps_per_opt_step`` (20) control steps of every robot at 60 Hz; the graph is cut at
+each step. Commands (velocity in the yaw frame, yaw rate, heading) are resampled per robot on reset and every few
+seconds; fallen robots (roll or pitch beyond 0.5 rad, trunk too low) and robots past the episode timeout reset
+individually.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import warp as wp
+
+from warpswarm.config import LocoTrainConfig
+from warpswarm.rollout import foot_positions, robot_tensors
+from warpswarm.world import CONTROL_DT, SwarmWorld
+
+GRAD_CLIP = 1.0
+"""Gradients are clipped to this global norm before each AdamW step (back-propagation through time through a
+contact surrogate produces occasional large gradients; the paper does not state its clipping)."""
+
+COMMAND_PERIOD = (2.0, 6.0)
+"""Commands are resampled after a uniform random time in this range [s]."""
+
+
+def loss_config(cfg: LocoTrainConfig):
+    """The bridge's :class:`warpswarm.losses.LocoLossConfig` from the training config's loss weights."""
+    from warpswarm.losses import LocoLossConfig
+
+    w = cfg.loss
+    return LocoLossConfig(velocity=w.v, orientation=w.R, angular_velocity=w.omega, height=w.h, gravity=w.g,
+                          action=w.q, torque=w.tau, swing=w.s, body_height=cfg.base_height_ref - 0.022)
+
+
+@dataclass
+class Commands:
+    """Per-robot locomotion commands (all [n] or [n, 2] torch tensors)."""
+
+    vel_yaw: torch.Tensor  # [n, 2] commanded velocity in the yaw frame [m/s]
+    yaw_rate: torch.Tensor  # [n] [rad/s]
+    heading: torch.Tensor  # [n] planned heading [rad]
+    max_speed: torch.Tensor  # [n] [m/s]
+    next_resample: torch.Tensor  # [n] sim time of the next resample [s]
+
+
+class LocoTrainer:
+    """Trains :class:`warpswarm.policies.LocoPolicy` on a flat-ground swarm.
+
+    Args:
+        cfg: training configuration.
+        device: Warp/torch device (``cpu`` or ``cuda:0``).
+        policy: an existing policy to continue from (default: a fresh one).
+    """
+
+    def __init__(self, cfg: LocoTrainConfig, device: str, policy=None):
+        from warpswarm.bridge import LocomotionSurrogate
+        from warpswarm.gait import TrotGait
+        from warpswarm.losses import locomotion_loss_registry
+        from warpswarm.policies import LocoPolicy
+        from warpswarm.runs import NanGuard
+
+        self.cfg = cfg
+        self.world = SwarmWorld(None, n_envs=cfg.envs, robots_per_env=cfg.robots_per_env, device=device,
+                                grid_spacing=3.0, seed=cfg.seed, substeps=cfg.sim.substeps,
+                                solver=None if cfg.sim.constraint_solver == "auto" else cfg.sim.constraint_solver,
+                                contact_gap=cfg.sim.contact_gap)
+        self.device = torch.device(wp.device_to_torch(self.world.device))
+        n = self.world.n_robots
+        self.n = n
+        self.gen = torch.Generator(device="cpu")
+        self.gen.manual_seed(cfg.seed)
+        self.policy = (policy or LocoPolicy()).to(self.device)
+        self.optimizer = torch.optim.AdamW(self.policy.parameters(), lr=cfg.lr, betas=cfg.betas,
+                                           weight_decay=cfg.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.opt_steps,
+                                                                    eta_min=cfg.lr_min)
+        self.gait = TrotGait(n, freq_range=cfg.gait_freq_range, swing_ratio=cfg.swing_ratio,
+                             apex_height=cfg.swing_apex_height, device=self.device, generator=self.gen
+                             if self.device.type == "cpu" else None)
+        self.loss_cfg = loss_config(cfg)
+        self.registry = locomotion_loss_registry(self.loss_cfg)
+        self.surrogate = LocomotionSurrogate(num_robots=n, num_steps=cfg.sim_steps_per_opt_step, dt=CONTROL_DT,
+                                             loss=self.loss_cfg, device=self.device,
+                                             use_graph=self.device.type == "cuda")
+        self.guard = NanGuard()
+        self.robot = robot_tensors(self.world)
+        self.episode_start = torch.zeros(n, device=self.device)
+        self.cmd = Commands(torch.zeros(n, 2, device=self.device), torch.zeros(n, device=self.device),
+                            self.robot.yaw.clone(), torch.ones(n, device=self.device),
+                            torch.zeros(n, device=self.device))
+        self.sim_time = 0.0
+        self.step_count = 0
+        self.falls = 0
+        self.resample_commands(torch.arange(n, device=self.device))
+        self.gait.reset(foot_pos=foot_positions(self.world))
+
+    # ------------------------------------------------------------------ commands and resets
+    def _rand(self, k: int) -> torch.Tensor:
+        return torch.rand(k, generator=self.gen).to(self.device)
+
+    def resample_commands(self, ids: torch.Tensor) -> None:
+        """Draw new commands: maximum speed in ``max_speed_range``, a speed up to it in a random direction
+        (forward-biased), a yaw rate in ``[-max_yaw_rate, max_yaw_rate]`` (zero for a third of the robots)."""
+        k = ids.numel()
+        if k == 0:
+            return
+        lo, hi = self.cfg.max_speed_range
+        max_speed = lo + (hi - lo) * self._rand(k)
+        speed = max_speed * self._rand(k)
+        # half the robots walk forward (+-30 deg), the rest in any direction
+        forward = self._rand(k) < 0.5
+        angle = torch.where(forward, (self._rand(k) - 0.5) * (math.pi / 3), (self._rand(k) * 2 - 1) * math.pi)
+        standing = self._rand(k) < 0.1
+        speed = torch.where(standing, torch.zeros_like(speed), speed)
+        yaw_rate = (self._rand(k) * 2 - 1) * self.cfg.max_yaw_rate
+        yaw_rate = torch.where(self._rand(k) < 1 / 3, torch.zeros_like(yaw_rate), yaw_rate)
+        self.cmd.vel_yaw[ids] = torch.stack([speed * torch.cos(angle), speed * torch.sin(angle)], dim=-1)
+        self.cmd.yaw_rate[ids] = yaw_rate
+        self.cmd.heading[ids] = self.robot.yaw[ids]
+        self.cmd.max_speed[ids] = max_speed
+        a, b = COMMAND_PERIOD
+        self.cmd.next_resample[ids] = self.sim_time + a + (b - a) * self._rand(k)
+
+    def fallen(self) -> torch.Tensor:
+        r = self.robot
+        return ((r.rpy[:, 0].abs() > self.cfg.fall_roll) | (r.rpy[:, 1].abs() > self.cfg.fall_pitch)
+                | (r.pos[:, 2] < self.cfg.fall_min_height))
+
+    def reset(self, ids: torch.Tensor) -> None:
+        """Reset robots individually (world pose, gait clock, commands) without rebuilding the model."""
+        if ids.numel() == 0:
+            return
+        self.world.reset_robots(ids.cpu().numpy())
+        self.gait.reset(ids, foot_pos=foot_positions(self.world)[ids])
+        self.episode_start[ids] = self.sim_time
+        self.resample_commands(ids)
+
+    # ------------------------------------------------------------------ one optimisation step
+    def observation(self) -> torch.Tensor:
+        from warpswarm.policies import loco_observation, wrap_angle
+
+        r = self.robot
+        return loco_observation(self.gait.phase, self.cmd.vel_yaw, self.cmd.yaw_rate,
+                                wrap_angle(self.cmd.heading - r.yaw), r.ang_vel_body, r.rpy[:, :2], r.leg_q,
+                                r.leg_qd)
+
+    def _snapshot(self) -> dict[str, torch.Tensor]:
+        r = self.robot
+        return {"pos": r.pos.clone(), "quat": r.quat.clone(), "vel": r.lin_vel.clone(),
+                "ang_vel": r.ang_vel_body.clone(), "q": r.leg_q.clone(), "qd": r.leg_qd.clone()}
+
+    def rollout(self):
+        """Simulate one window; returns (joint targets with grad [T,n,12], detached window data)."""
+        from warpswarm.gait import hip_positions
+        from warpswarm.policies import wrap_angle, yaw_frame_to_world
+
+        T = self.cfg.sim_steps_per_opt_step
+        snaps, targets, stance, foot_ref, v_ref, yaw_ref, yaw_rate_ref = [self._snapshot()], [], [], [], [], [], []
+        observations = []
+        for _ in range(T):
+            obs = self.observation()
+            bad = ~torch.isfinite(obs).all(dim=1)
+            obs = torch.where(bad[:, None], torch.zeros_like(obs), obs)
+            observations.append(obs)
+            q_target = self.policy.joint_targets(self.policy(obs))
+            targets.append(q_target)
+            stance.append(self.gait.stance.float())
+            # references for step k+1: the heading advances with the yaw-rate command, kept within
+            # max_heading_offset of the actual yaw (the navigation policy's planned-heading bound)
+            lim = self.cfg.max_heading_offset
+            ahead = wrap_angle(self.cmd.heading + self.cmd.yaw_rate * CONTROL_DT - self.robot.yaw)
+            self.cmd.heading = self.robot.yaw + ahead.clamp(-lim, lim)
+            yaw_ref.append(self.cmd.heading.clone())
+            yaw_rate_ref.append(self.cmd.yaw_rate.clone())
+            v_world = yaw_frame_to_world(self.cmd.vel_yaw, self.cmd.heading)
+            v_ref.append(torch.cat([v_world, torch.zeros_like(v_world[:, :1])], dim=-1))
+            self.world.set_leg_targets(wp.from_torch(q_target.detach().contiguous()))
+            self.world.step()
+            self.sim_time += CONTROL_DT
+            events = self.gait.advance(CONTROL_DT)
+            feet = foot_positions(self.world)
+            self.gait.latch_liftoff(feet, events.lifted)
+            r = self.robot
+            foot_ref.append(self.gait.swing_reference(hip_positions(r.pos, r.quat), r.lin_vel, v_world))
+            snaps.append(self._snapshot())
+        window = {key: torch.stack([s[key] for s in snaps]) for key in snaps[0]}
+        window.update(stance=torch.stack(stance), foot_ref=torch.stack(foot_ref), v_ref=torch.stack(v_ref),
+                      yaw_ref=torch.stack(yaw_ref), yaw_rate_ref=torch.stack(yaw_rate_ref),
+                      obs=torch.stack(observations))
+        return torch.stack(targets), window
+
+    def train_step(self) -> dict[str, float]:
+        """One optimisation step; returns the metrics of this step."""
+        t0 = time.perf_counter()
+        joint_target, w = self.rollout()
+        w, bad_window = sanitize_window(w)
+        self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
+                                   base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
+                                   foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
+                                   yaw_rate_ref=w["yaw_rate_ref"])
+        out = self.surrogate(joint_target)
+        result = self.registry(out)
+        self.optimizer.zero_grad(set_to_none=True)
+        result.total.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
+        per_robot = [w["pos"].transpose(0, 1), w["q"].transpose(0, 1), w["qd"].transpose(0, 1)]
+        guard = self.guard.step(self.optimizer, result.total, per_robot=per_robot)
+        self.scheduler.step()
+        # tracking error of the simulated robots against the command, in the yaw frame
+        vel_err = (w["vel"][1:, :, :2] - w["v_ref"][:, :, :2]).norm(dim=-1)
+        fallen = self.fallen()
+        timeout = (self.sim_time - self.episode_start) > self.cfg.episode_timeout
+        bad = bad_window.clone()
+        bad[guard.bad_robots.to(self.device)] = True
+        if guard.reset_all:
+            bad[:] = True
+        reset = fallen | timeout | bad
+        self.falls += int(fallen.sum())
+        self.reset(reset.nonzero().squeeze(-1))
+        due = (self.cmd.next_resample <= self.sim_time) & ~reset
+        self.resample_commands(due.nonzero().squeeze(-1))
+        self.step_count += 1
+        dt = time.perf_counter() - t0
+        metrics = {f"loss/{k}": float(v) for k, v in result.terms.items()}
+        metrics.update({
+            "loss/total": float(result.total.detach()),
+            "track/vel_err_mean": float(vel_err.mean()),
+            "rate/fall": float(fallen.float().mean()),
+            "rate/nan_skipped": float(not guard.updated),
+            "rate/nan_robots": float(bad_window.float().mean()),
+            "perf/robot_steps_per_s": self.n * self.cfg.sim_steps_per_opt_step / dt,
+            "lr": self.scheduler.get_last_lr()[0],
+            "grad_norm": float(grad_norm),
+        })
+        return metrics
+
+    def window_loss(self, window: dict, obs: torch.Tensor) -> torch.Tensor:
+        """Surrogate loss of a recorded window with the joint targets recomputed from its observations by the
+        current policy (a fixed batch: used to check that an update decreases the loss)."""
+        joint_target = self.policy.joint_targets(self.policy(obs))
+        w = window
+        self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
+                                   base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
+                                   foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
+                                   yaw_rate_ref=w["yaw_rate_ref"])
+        return self.registry(self.surrogate(joint_target)).total
+
+    def state_objects(self) -> dict:
+        """Everything a checkpoint must hold to resume this trainer."""
+        return {"models": {"loco": self.policy}, "optimizers": {"loco": self.optimizer},
+                "schedulers": {"loco": self.scheduler}, "generators": {"train": self.gen}}
+
+
+def sanitize_window(window: dict) -> tuple[dict, torch.Tensor]:
+    """Replace every robot whose window data hold a NaN/inf (a blown-up simulation state) by a benign standing
+    robot, so its values never reach the loss or the gradients; returns the cleaned window and the [n] bool mask
+    of those robots (the caller resets them)."""
+    n = window["pos"].shape[1]
+    bad = torch.zeros(n, dtype=torch.bool, device=window["pos"].device)
+    for key, value in window.items():
+        if key == "obs":
+            continue
+        bad |= ~torch.isfinite(value.transpose(0, 1).reshape(n, -1)).all(dim=1)
+    if not bad.any():
+        return window, bad
+    clean = dict(window)
+    for key, value in window.items():
+        v = value.clone()
+        v[:, bad] = 0.0
+        if key == "quat":
+            v[:, bad, 3] = 1.0
+        if key == "pos":
+            v[:, bad, 2] = 0.295
+        clean[key] = v
+    return clean, bad
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# checkpoint state beyond models/optimizers: the simulation, gait clocks and commands
+
+
+def _episode_to_dict(ep) -> dict | None:
+    if ep is None:
+        return None
+    import dataclasses
+
+    return {f.name: torch.from_numpy(np.array(getattr(ep, f.name))) for f in dataclasses.fields(ep)}
+
+
+def _episode_from_dict(d: dict | None):
+    if d is None:
+        return None
+    from warpswarm.scenes.schema import Episode
+
+    return Episode(**{k: v.numpy() for k, v in d.items()})
+
+
+def world_state_to_tensors(world: SwarmWorld) -> dict:
+    """:meth:`SwarmWorld.sim_state` with numpy arrays as tensors (checkpoints load with ``weights_only``)."""
+    raw = world.sim_state()
+    out = {k: torch.from_numpy(np.array(v)) for k, v in raw.items() if isinstance(v, np.ndarray)}
+    out["episodes"] = [_episode_to_dict(ep) for ep in raw["episodes"]]
+    out["rng"] = raw["rng"]
+    out["sim_time"] = raw["sim_time"]
+    if "mj" in raw:
+        out["mj"] = {k: (torch.from_numpy(np.array(v)) if isinstance(v, np.ndarray) else v) for k, v in raw["mj"].items()}
+    return out
+
+
+def world_state_from_tensors(world: SwarmWorld, saved: dict) -> None:
+    raw = {k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in saved.items()
+           if k not in ("episodes", "mj")}
+    raw["episodes"] = [_episode_from_dict(d) for d in saved["episodes"]]
+    if "mj" in saved:
+        raw["mj"] = {k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in saved["mj"].items()}
+    world.load_sim_state(raw)
+
+
+def trainer_extra_state(tr: LocoTrainer) -> dict:
+    c = tr.cmd
+    return {"world": world_state_to_tensors(tr.world), "gait": tr.gait.state_dict(),
+            "cmd": {"vel_yaw": c.vel_yaw, "yaw_rate": c.yaw_rate, "heading": c.heading, "max_speed": c.max_speed,
+                    "next_resample": c.next_resample},
+            "episode_start": tr.episode_start, "sim_time": tr.sim_time, "falls": tr.falls}
+
+
+def load_trainer_extra_state(tr: LocoTrainer, extra: dict) -> None:
+    world_state_from_tensors(tr.world, extra["world"])
+    tr.gait.load_state_dict(extra["gait"])
+    for k, v in extra["cmd"].items():
+        getattr(tr.cmd, k).copy_(v.to(tr.device))
+    tr.episode_start.copy_(extra["episode_start"].to(tr.device))
+    tr.sim_time = extra["sim_time"]
+    tr.falls = extra["falls"]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# CLI: python train/loco.py [--flags] | --test | --eval CKPT
+
+
+def resolve_device(name: str) -> str:
+    if name == "auto":
+        return "cuda:0" if wp.is_cuda_available() else "cpu"
+    return name
+
+
+def main(argv=None) -> int:
+    import argparse
+    import dataclasses
+    import sys
+
+    from warpswarm.config import add_dataclass_args, config_from_namespace
+    from warpswarm.runs import RunDir, add_run_args, seed_everything
+
+    parser = argparse.ArgumentParser(prog="train/loco.py", allow_abbrev=False,
+                                     description="Train the Go2 trot policy through the rigid-body surrogate.")
+    add_dataclass_args(parser, LocoTrainConfig)
+    add_run_args(parser)
+    parser.add_argument("--test", action="store_true",
+                        help="CI smoke run: 4 robots, 3 optimisation steps, into <runs-root>/<run-name>-test")
+    parser.add_argument("--eval", metavar="CKPT", default=None,
+                        help="evaluate a checkpoint instead of training (see warpswarm.loco_eval)")
+    parser.add_argument("--eval-out", default="results/loco", help="folder for the evaluation JSON and plot")
+    parser.add_argument("--eval-seconds", type=float, default=20.0)
+    args = parser.parse_args(argv)
+    cfg = config_from_namespace(LocoTrainConfig, args)
+    if args.eval:
+        from warpswarm.loco_eval import evaluate_checkpoint
+
+        evaluate_checkpoint(args.eval, args.eval_out, device=resolve_device(cfg.sim.device),
+                            robots=cfg.robots_per_env, seconds=args.eval_seconds)
+        return 0
+    if args.test:
+        cfg = dataclasses.replace(cfg, robots_per_env=4, opt_steps=3, checkpoint_every=2,
+                                  run_name=cfg.run_name + "-test")
+    device = resolve_device(cfg.sim.device)
+    if device == "cpu":
+        torch.set_num_threads(1)  # 2-core machines: one torch thread leaves the other core to MuJoCo
+        print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine)", file=sys.stderr)
+    run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
+    seed_everything(cfg.seed)
+    trainer = LocoTrainer(cfg, device)
+    start = 0
+    if args.resume:
+        ckpt = run.load_latest(**trainer.state_objects())
+        start = ckpt.step
+        load_trainer_extra_state(trainer, ckpt.extra)
+    with run.metrics(start_step=start) as log:
+        bar = run.progress(cfg.opt_steps, initial=start, desc="loco")
+        for step in range(start, cfg.opt_steps):
+            m = trainer.train_step()
+            m.update(trainer.guard.metrics())
+            log.log(step + 1, m)
+            bar.update(1)
+            bar.set_postfix(loss=f"{m['loss/total']:.3f}", vel_err=f"{m['track/vel_err_mean']:.3f}",
+                            falls=f"{m['rate/fall']:.3f}")
+            periodic = (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.opt_steps
+            if periodic or args.test:
+                run.save_checkpoint(step + 1, periodic=periodic, extra=trainer_extra_state(trainer),
+                                    config=cfg, **trainer.state_objects())
+        bar.close()
+    print(f"done: {run.path} (latest checkpoint {run.latest_path})")
+    return 0
