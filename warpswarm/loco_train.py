@@ -22,6 +22,9 @@ from warpswarm.config import LocoTrainConfig
 from warpswarm.rollout import foot_positions, robot_tensors
 from warpswarm.world import CONTROL_DT, SwarmWorld
 
+CONTACT_HEIGHT = 0.022 + 0.015
+"""A foot whose sphere centre is below this height [m] counts as on the ground."""
+
 GRAD_CLIP = 1.0
 """Gradients are clipped to this global norm before each AdamW step (back-propagation through time through a
 contact surrogate produces occasional large gradients; the paper does not state its clipping)."""
@@ -31,12 +34,72 @@ COMMAND_PERIOD = (2.0, 6.0)
 
 
 def loss_config(cfg: LocoTrainConfig):
-    """The bridge's :class:`warpswarm.losses.LocoLossConfig` from the training config's loss weights."""
+    """The bridge's :class:`warpswarm.losses.LocoLossConfig` from the training config's loss weights.
+
+    The bridge's own swing term is switched off: warpswarm evaluates the swing-leg loss on the *commanded* feet
+    (:func:`commanded_feet`) instead of the simulated ones, see :func:`swing_loss`.
+    """
     from warpswarm.losses import LocoLossConfig
 
     w = cfg.loss
     return LocoLossConfig(velocity=w.v, orientation=w.R, angular_velocity=w.omega, height=w.h, gravity=w.g,
-                          action=w.q, torque=w.tau, swing=w.s, body_height=cfg.base_height_ref - 0.022)
+                          action=w.q, torque=w.tau, swing=0.0, body_height=cfg.base_height_ref - 0.022)
+
+
+HIP_ORIGINS = ((0.1934, 0.0465), (0.1934, -0.0465), (-0.1934, 0.0465), (-0.1934, -0.0465))
+"""Hip joint origins (x, y) in the trunk frame [m], FL, FR, RL, RR (go2.xml)."""
+
+
+def commanded_feet(q_target: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor) -> torch.Tensor:
+    """Foot-sphere centres the joint targets command, placed on the (detached) simulated trunk pose.
+
+    Go2 leg chain (go2.xml): hip about x at the hip origin, thigh about y at (0, +-0.0955, 0), calf about y at
+    (0, 0, -0.213), foot sphere centre at (-0.002, 0, -0.213) in the calf frame.
+
+    Args:
+        q_target: [..., 12] joint targets [rad].
+        pos: [..., 3] trunk position [m]; quat: [..., 4] trunk orientation xyzw.
+
+    Returns:
+        [..., 4, 3] foot positions in the same frame as ``pos`` [m].
+    """
+    from warpswarm.policies import quat_rotate
+
+    q = q_target.reshape(*q_target.shape[:-1], 4, 3)
+    hip, thigh, calf = q[..., 0], q[..., 1], q[..., 2]
+    side = torch.tensor([1.0, -1.0, 1.0, -1.0], dtype=q.dtype, device=q.device)
+    # foot in the thigh frame: (0,0,-0.213) + Ry(calf) (-0.002, 0, -0.213)
+    cx = -0.002 * torch.cos(calf) - 0.213 * torch.sin(calf)
+    cz = 0.002 * torch.sin(calf) - 0.213 * torch.cos(calf) - 0.213
+    # hip frame: (0, +-0.0955, 0) + Ry(thigh) (cx, 0, cz)
+    hx = cx * torch.cos(thigh) + cz * torch.sin(thigh)
+    hz = -cx * torch.sin(thigh) + cz * torch.cos(thigh)
+    hy = 0.0955 * side.expand_as(hx)
+    # trunk frame: hip origin + Rx(hip) (hx, hy, hz)
+    origin = torch.tensor(HIP_ORIGINS, dtype=q.dtype, device=q.device)
+    tx = origin[:, 0] + hx
+    ty = origin[:, 1] + hy * torch.cos(hip) - hz * torch.sin(hip)
+    tz = hy * torch.sin(hip) + hz * torch.cos(hip)
+    foot_trunk = torch.stack([tx, ty, tz], dim=-1)
+    quat4 = quat.unsqueeze(-2).expand(*foot_trunk.shape[:-1], 4)
+    return pos.unsqueeze(-2) + quat_rotate(quat4, foot_trunk)
+
+
+def swing_loss(q_target: torch.Tensor, window: dict) -> torch.Tensor:
+    """Swing-leg loss ``||p_leg - p_leg_ref||^2`` over swing feet, on the feet the targets command.
+
+    The residual-pinned variant (foot = simulated foot, gradient through the commanded kinematics) never sees the
+    PD lag close, so its gradient keeps pushing the targets outward; in training here that grew the joint offsets
+    past 1 rad within 150 steps and the robots fell. Evaluated on the commanded feet the term has a finite optimum:
+    targets that put the commanded foot on the quadratic swing reference.
+
+    Args:
+        q_target: [T, n, 12] joint targets [rad] (differentiable).
+        window: the rollout window (``pos``/``quat`` [T+1, n, ...], ``swing`` [T, n, 4], ``foot_ref`` [T, n, 4, 3]).
+    """
+    feet = commanded_feet(q_target, window["pos"][1:], window["quat"][1:])
+    err = ((feet - window["foot_ref"]) ** 2).sum(-1) * window["swing"]
+    return err.sum(-1).mean()
 
 
 @dataclass
@@ -86,6 +149,7 @@ class LocoTrainer:
                              if self.device.type == "cpu" else None)
         self.loss_cfg = loss_config(cfg)
         self.registry = locomotion_loss_registry(self.loss_cfg)
+        self.swing_weight = cfg.loss.s
         self.surrogate = LocomotionSurrogate(num_robots=n, num_steps=cfg.sim_steps_per_opt_step, dt=CONTROL_DT,
                                              loss=self.loss_cfg, device=self.device,
                                              use_graph=self.device.type == "cuda")
@@ -162,8 +226,8 @@ class LocoTrainer:
         from warpswarm.policies import wrap_angle, yaw_frame_to_world
 
         T = self.cfg.sim_steps_per_opt_step
-        snaps, targets, stance, foot_ref, v_ref, yaw_ref, yaw_rate_ref = [self._snapshot()], [], [], [], [], [], []
-        observations = []
+        snaps, targets, foot_ref, v_ref, yaw_ref, yaw_rate_ref = [self._snapshot()], [], [], [], [], []
+        observations, contact, swing = [], [], []
         for _ in range(T):
             obs = self.observation()
             bad = ~torch.isfinite(obs).all(dim=1)
@@ -171,7 +235,10 @@ class LocoTrainer:
             observations.append(obs)
             q_target = self.policy.joint_targets(self.policy(obs))
             targets.append(q_target)
-            stance.append(self.gait.stance.float())
+            # the surrogate's ground-reaction forces come from the feet actually on the ground in the simulation
+            # (foot-sphere centre within 1.5 cm of its resting height); the gait's swing mask drives the swing loss
+            contact.append((foot_positions(self.world)[..., 2] < CONTACT_HEIGHT).float())
+            swing.append(self.gait.swing.float())
             # references for step k+1: the heading advances with the yaw-rate command, kept within
             # max_heading_offset of the actual yaw (the navigation policy's planned-heading bound)
             lim = self.cfg.max_heading_offset
@@ -191,7 +258,7 @@ class LocoTrainer:
             foot_ref.append(self.gait.swing_reference(hip_positions(r.pos, r.quat), r.lin_vel, v_world))
             snaps.append(self._snapshot())
         window = {key: torch.stack([s[key] for s in snaps]) for key in snaps[0]}
-        window.update(stance=torch.stack(stance), foot_ref=torch.stack(foot_ref), v_ref=torch.stack(v_ref),
+        window.update(stance=torch.stack(contact), swing=torch.stack(swing), foot_ref=torch.stack(foot_ref), v_ref=torch.stack(v_ref),
                       yaw_ref=torch.stack(yaw_ref), yaw_rate_ref=torch.stack(yaw_rate_ref),
                       obs=torch.stack(observations))
         return torch.stack(targets), window
@@ -203,10 +270,14 @@ class LocoTrainer:
         w, bad_window = sanitize_window(w)
         self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
                                    base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
-                                   foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
+                                   swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
                                    yaw_rate_ref=w["yaw_rate_ref"])
         out = self.surrogate(joint_target)
         result = self.registry(out)
+        swing = swing_loss(joint_target, w)
+        result.terms["swing"] = swing.detach()
+        total = result.total + self.swing_weight * swing
+        result = type(result)(total=total, terms=result.terms)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
@@ -248,9 +319,9 @@ class LocoTrainer:
         w = window
         self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
                                    base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
-                                   foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
+                                   swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
                                    yaw_rate_ref=w["yaw_rate_ref"])
-        return self.registry(self.surrogate(joint_target)).total
+        return self.registry(self.surrogate(joint_target)).total + self.swing_weight * swing_loss(joint_target, w)
 
     def state_objects(self) -> dict:
         """Everything a checkpoint must hold to resume this trainer."""

@@ -81,7 +81,7 @@ class PolicyDriver:
         from warpswarm.gait import TrotGait
 
         self.world = world
-        self.device = wp.device_to_torch(world.device)
+        self.device = torch.device(wp.device_to_torch(world.device))
         self.loco = loco.to(self.device).eval() if loco is not None else None
         self.nav = nav.to(self.device).eval() if nav is not None else None
         n = world.n_robots

@@ -1,0 +1,114 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Locomotion training: observation layout, one update on a fixed batch, CLI smoke run, exact resume, NaN
+containment."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from warpswarm.config import LocoTrainConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def trainer():
+    from warpswarm.loco_train import LocoTrainer
+
+    torch.manual_seed(0)
+    return LocoTrainer(LocoTrainConfig(robots_per_env=4, opt_steps=10), "cpu")
+
+
+def test_commanded_feet_match_newton_kinematics():
+    import newton
+
+    from warpswarm.loco_train import commanded_feet
+    from warpswarm.rollout import foot_positions
+    from warpswarm.world import SwarmWorld
+
+    world = SwarmWorld(None, robots_per_env=2, device="cpu")
+    q = world.state.joint_q.numpy().reshape(2, 19)
+    rng = np.random.default_rng(3)
+    q[:, 7:] += rng.uniform(-0.3, 0.3, (2, 12))
+    quat = np.array([0.1, 0.05, 0.3, 0.95])
+    q[1, 3:7] = quat / np.linalg.norm(quat)
+    world.state.joint_q.assign(q.reshape(-1))
+    newton.eval_fk(world.model, world.state.joint_q, world.state.joint_qd, world.state)
+    world.read_state()
+    expected = foot_positions(world)
+    pos = torch.tensor(q[:, :3]) - torch.tensor(world.layout.env_origin[world.layout.robot_env], dtype=torch.float32)
+    got = commanded_feet(torch.tensor(q[:, 7:]), pos, torch.tensor(q[:, 3:7]))
+    torch.testing.assert_close(got, expected, atol=1e-5, rtol=0)
+
+
+def test_observation_layout(trainer):
+    from warpswarm.policies import LOCO_OBS_DIM, LOCO_OBS_SLICES
+
+    obs = trainer.observation()
+    assert obs.shape == (4, LOCO_OBS_DIM) == (4, 35)
+    r = trainer.robot
+    torch.testing.assert_close(obs[:, LOCO_OBS_SLICES["roll_pitch"]], r.rpy[:, :2])
+    torch.testing.assert_close(obs[:, LOCO_OBS_SLICES["target_velocity"]][:, :2], trainer.cmd.vel_yaw)
+
+
+def test_one_update_decreases_the_loss_on_a_fixed_batch(trainer):
+    with torch.no_grad():
+        for p in trainer.policy.parameters():
+            p.add_(0.02 * torch.randn_like(p))
+    _, window = trainer.rollout()
+    opt = torch.optim.SGD(trainer.policy.parameters(), lr=1e-3)
+    before = trainer.window_loss(window, window["obs"])
+    opt.zero_grad()
+    before.backward()
+    opt.step()
+    after = trainer.window_loss(window, window["obs"])
+    assert torch.isfinite(before) and after < before
+
+
+def test_nan_in_one_robot_is_contained(trainer):
+    params = [p.detach().clone() for p in trainer.policy.parameters()]
+    qd = wp.to_torch(trainer.world.robot_state.leg_qd)
+    qd[2, 4] = float("nan")  # a blown-up state read for robot 2
+    m = trainer.train_step()
+    assert np.isfinite(m["loss/total"])
+    assert m["rate/nan_robots"] == pytest.approx(0.25)
+    for p, p0 in zip(trainer.policy.parameters(), params):
+        assert torch.isfinite(p).all()
+        assert not torch.equal(p, p0)  # the update went ahead for the healthy robots
+    assert torch.isfinite(trainer.robot.leg_qd).all()  # robot 2 was reset
+
+
+def test_cli_test_run_and_exact_resume(tmp_path):
+    from warpswarm.loco_train import main
+
+    args = ["--test", "--runs-root", str(tmp_path)]
+    assert main(args) == 0
+    ckpts = tmp_path / "loco-test" / "checkpoints"
+    full = torch.load(ckpts / "step_0000003.pt", weights_only=True)["models"]["loco"]
+    # "kill" after step 2: make it the latest checkpoint and resume
+    (ckpts / "latest.pt").write_bytes((ckpts / "step_0000002.pt").read_bytes())
+    (ckpts / "step_0000003.pt").unlink()
+    assert main(args + ["--resume"]) == 0
+    resumed = torch.load(ckpts / "latest.pt", weights_only=True)
+    assert resumed["step"] == 3
+    for k, v in full.items():
+        assert torch.equal(v, resumed["models"]["loco"][k]), k
+
+
+def test_train_loco_script_runs_as_subprocess(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "loco.py"), "--test", "--runs-root", str(tmp_path)],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (tmp_path / "loco-test" / "checkpoints" / "latest.pt").is_file()
+    assert (tmp_path / "loco-test" / "config.json").is_file()
+
+
+def test_missing_checkpoint_fails_clearly(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "loco.py"), "--resume", "--runs-root", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "error:" in out.stderr and "resume" in out.stderr

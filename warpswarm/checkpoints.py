@@ -1,0 +1,39 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Load trained policies from training checkpoints (``runs/<name>/checkpoints/*.pt``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from warpswarm.runs import CheckpointNotFoundError
+
+
+def _state_dict(path: str | Path, key: str) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointNotFoundError(f"no checkpoint at {p}")
+    payload = torch.load(p, map_location="cpu", weights_only=True)
+    models = payload.get("models", {})
+    if key not in models:
+        raise CheckpointNotFoundError(f"checkpoint {p} holds no {key!r} policy (it has {sorted(models)})")
+    return models[key]
+
+
+def load_loco_policy(path: str | Path):
+    """A :class:`warpswarm.policies.LocoPolicy` in eval mode from a locomotion checkpoint."""
+    from warpswarm.policies import LocoPolicy
+
+    policy = LocoPolicy()
+    policy.load_state_dict(_state_dict(path, "loco"))
+    return policy.eval()
+
+
+def load_nav_policy(path: str | Path):
+    """A :class:`warpswarm.policies.NavPolicy` in eval mode from a navigation checkpoint."""
+    from warpswarm.policies import NavPolicy
+
+    policy = NavPolicy()
+    policy.load_state_dict(_state_dict(path, "nav"))
+    return policy.eval()

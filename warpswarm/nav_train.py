@@ -1,0 +1,277 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Navigation training (paper Algorithm 1, Supp. Tables 1–2, section 2).
+
+One loop steps the Newton swarm at 60 Hz and the navigation policy at 15 Hz. Navigation losses accumulate over
+``sim_steps_per_opt_step`` (80) simulation steps and update the policy through the point-mass surrogate pinned to
+the simulated trunk positions; the locomotion policy turns the (detached) navigation commands into joint targets
+and stays frozen (``freeze_loco``). The GRU state and the surrogate graph are cut at every update; robots that
+reach their goal, time out or turn over reset individually with fresh goals.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import torch
+import warp as wp
+
+from warpswarm.config import NavTrainConfig
+from warpswarm.rollout import NAV_EVERY, PolicyDriver
+from warpswarm.world import CONTROL_DT, SwarmWorld
+
+GRAD_CLIP = 1.0
+"""Global gradient-norm clip before each AdamW step."""
+
+
+def scene_obstacles_xy(scene) -> tuple[np.ndarray, np.ndarray]:
+    """A scene's static geometry in the xy plane for the proximity kernels: vertical cylinders (cx, cy, r) and
+    boxes (cx, cy, yaw, half_x, half_y). Mesh obstacles are approximated by their bounding boxes."""
+    if scene is None:
+        return np.zeros((0, 3)), np.zeros((0, 5))
+    p = scene.static_primitives()
+    cyl = np.concatenate([p.cylinder_centers[:, :2], p.cylinder_radii[:, None]], axis=1) if len(p.cylinder_radii) \
+        else np.zeros((0, 3))
+    boxes = []
+    for c, q, h in zip(p.box_centers, p.box_quats, p.box_half_extents, strict=True):
+        x, y, z, w = q
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        boxes.append([c[0], c[1], yaw, h[0], h[1]])
+    if len(p.mesh_indices):
+        v = p.mesh_vertices
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        boxes.append([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0, (hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2])
+    return cyl, np.asarray(boxes).reshape(-1, 5)
+
+
+def loss_config(cfg: NavTrainConfig):
+    from warpswarm.losses import NavLossConfig
+
+    w = cfg.loss
+    return NavLossConfig(velocity=w.v, obstacle=w.obs, collision=w.c, speed=w.spd, acceleration=w.acc,
+                         direction=w.dir, target_direction=w.tgt, time=w.t)
+
+
+class NavTrainer:
+    """Trains :class:`warpswarm.policies.NavPolicy` in shared multi-robot scenes.
+
+    Args:
+        cfg: training configuration.
+        scenes: one :class:`warpswarm.scenes.schema.Scene` per environment.
+        device: Warp/torch device.
+        loco: the frozen locomotion policy (``None``: robots hold their stance; the pipeline still runs, and the
+            residual absorbs that the robots do not follow the commands).
+    """
+
+    def __init__(self, cfg: NavTrainConfig, scenes: list, device: str, loco=None):
+        from warpswarm.bridge import NavigationSurrogate, sample_point_mass_response
+        from warpswarm.losses import navigation_loss_registry
+        from warpswarm.policies import NavPolicy
+        from warpswarm.runs import NanGuard
+
+        self.cfg = cfg
+        self.world = SwarmWorld(scenes, n_envs=len(scenes), robots_per_env=cfg.robots_per_env, device=device,
+                                seed=cfg.seed, substeps=cfg.sim.substeps, contact_gap=cfg.sim.contact_gap,
+                                solver=None if cfg.sim.constraint_solver == "auto" else cfg.sim.constraint_solver)
+        self.device = torch.device(wp.device_to_torch(self.world.device))
+        n = self.world.n_robots
+        self.n = n
+        self.gen = torch.Generator(device="cpu")
+        self.gen.manual_seed(cfg.seed)
+        self.policy = NavPolicy().to(self.device)
+        self.optimizer = torch.optim.AdamW(self.policy.parameters(), lr=cfg.lr, betas=cfg.betas,
+                                           weight_decay=cfg.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.opt_steps,
+                                                                    eta_min=cfg.lr_min)
+        from warpswarm.rollout import make_sensor
+
+        self.driver = PolicyDriver(self.world, loco=loco, nav=self.policy, seed=cfg.seed,
+                                   sensor=make_sensor(self.world, cfg.camera))
+        self.policy.train()
+        lo, hi = cfg.max_speed_range
+        self.driver.max_speed[:] = (lo + (hi - lo) * torch.rand(n, generator=self.gen)).to(self.device)
+        self.control_steps = cfg.sim_steps_per_opt_step // NAV_EVERY
+        self.surrogate = NavigationSurrogate(num_robots=n, num_control_steps=self.control_steps,
+                                             decimation=NAV_EVERY, dt=CONTROL_DT,
+                                             robots_per_env=cfg.robots_per_env, grad_decay=cfg.grad_decay,
+                                             loss=loss_config(cfg), device=self.device,
+                                             use_graph=self.device.type == "cuda")
+        obstacles = [scene_obstacles_xy(s) for s in scenes]
+        self.surrogate.set_obstacles(cylinders=[o[0] for o in obstacles], boxes=[o[1] for o in obstacles])
+        self.registry = navigation_loss_registry(loss_config(cfg))
+        delay, alpha = sample_point_mass_response(n, CONTROL_DT, generator=self.gen)
+        self.delay, self.alpha = delay.to(self.device), alpha.to(self.device)
+        self._sample_response = sample_point_mass_response
+        self.cmd_history = torch.zeros(2, n, 3, device=self.device)
+        self.v_lag = torch.zeros(n, 3, device=self.device)
+        self.episode_start = torch.zeros(n, device=self.device)
+        self.guard = NanGuard()
+        self.sim_time = 0.0
+        self.totals = {"success": 0, "timeout": 0, "turnover": 0}
+
+    def rollout(self):
+        """One window: 80 sim steps, 20 navigation commands with gradients; returns (cmd, heading, window)."""
+        from warpswarm.policies import nav_command
+
+        drv, world = self.driver, self.world
+        positions = [drv.robot.pos.clone()]
+        cmds, headings, targets = [], [], []
+        drv.hidden = drv.hidden.detach()
+        for c in range(self.control_steps):
+            depth, obs = drv.nav_inputs()
+            targets.append(torch.cat([drv.target_velocity(), torch.zeros(self.n, 1, device=self.device)], dim=-1))
+            out, drv.hidden = self.policy(depth, obs, drv.hidden)
+            cmd = nav_command(out, drv.robot.yaw, drv.max_speed, max_yaw_rate=self.cfg.max_yaw_rate,
+                              max_heading_offset=self.cfg.max_heading_offset)
+            zeros = torch.zeros(self.n, 1, device=self.device)
+            cmds.append(torch.cat([cmd.vel_world, zeros], dim=-1))
+            headings.append(torch.stack([torch.cos(cmd.heading), torch.sin(cmd.heading), zeros[:, 0]], dim=-1))
+            drv.cmd_vel_yaw = cmd.vel_yaw_frame.detach()
+            drv.cmd_yaw_rate = cmd.yaw_rate.detach()
+            drv.cmd_heading = cmd.heading.detach()
+            for _ in range(NAV_EVERY):
+                drv.frame = 1  # the navigation command above stands for this control period
+                with torch.no_grad():
+                    if drv.loco is not None:
+                        targets_q = drv.loco.joint_targets(drv.loco(drv.loco_inputs()))
+                        world.set_leg_targets(wp.from_torch(targets_q.contiguous().float()))
+                world.step()
+                drv.gait.advance(CONTROL_DT)
+                self.sim_time += CONTROL_DT
+                positions.append(drv.robot.pos.clone())
+        window = {"positions": torch.stack(positions), "targets": torch.stack(targets)}
+        return torch.stack(cmds), torch.stack(headings), window
+
+    def train_step(self) -> dict[str, float]:
+        t0 = time.perf_counter()
+        cmd, heading, w = self.rollout()
+        pos = w["positions"].clone()
+        pos[..., 2] = 0.0  # the point mass moves in the ground plane
+        self.surrogate.set_episode(positions=pos, initial_velocity=self.v_lag, command_history=self.cmd_history,
+                                   delay=self.delay, alpha=self.alpha, target_velocity=w["targets"])
+        out = self.surrogate(cmd, heading)
+        result = self.registry(out)
+        self.optimizer.zero_grad(set_to_none=True)
+        result.total.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
+        guard = self.guard.step(self.optimizer, result.total, per_robot=[w["positions"].transpose(0, 1)])
+        self.scheduler.step()
+        # carry the point mass's lag state and command history into the next window (detached)
+        self.v_lag = out.velocities[-1].detach().clone()
+        self.cmd_history = cmd[-2:].detach().clone()
+        # resets
+        success = torch.as_tensor(self.world.reached_goal(), device=self.device)
+        turnover = torch.as_tensor(self.world.turned_over(), device=self.device)
+        timeout = (self.sim_time - self.episode_start) > self.cfg.episode_timeout
+        bad = torch.zeros_like(success)
+        bad[guard.bad_robots.to(self.device)] = True
+        reset = success | turnover | timeout | bad
+        self.totals["success"] += int(success.sum())
+        self.totals["turnover"] += int((turnover & ~success).sum())
+        self.totals["timeout"] += int((timeout & ~success & ~turnover).sum())
+        ids = reset.nonzero().squeeze(-1)
+        if ids.numel():
+            self.world.reset_robots(ids.cpu().numpy())
+            self.driver.reset(ids.cpu().numpy())
+            self.episode_start[ids] = self.sim_time
+            lo, hi = self.cfg.max_speed_range
+            self.driver.max_speed[ids] = (lo + (hi - lo) * torch.rand(ids.numel(), generator=self.gen)).to(self.device)
+            d, a = self._sample_response(ids.numel(), CONTROL_DT, generator=self.gen)
+            self.delay[ids], self.alpha[ids] = d.to(self.device), a.to(self.device)
+            self.v_lag[ids] = 0.0
+            self.cmd_history[:, ids] = 0.0
+        dt = time.perf_counter() - t0
+        metrics = {f"loss/{k}": float(v) for k, v in result.terms.items()}
+        clearance = out.clearance.detach()
+        metrics.update({
+            "loss/total": float(result.total.detach()),
+            "rate/success": float(success.float().mean()),
+            "rate/turnover": float(turnover.float().mean()),
+            "rate/timeout": float(timeout.float().mean()),
+            "rate/collision": float((clearance < 0.0).any(dim=0).float().mean()),
+            "perf/robot_steps_per_s": self.n * self.cfg.sim_steps_per_opt_step / dt,
+            "grad_norm": float(grad_norm),
+            "lr": self.scheduler.get_last_lr()[0],
+        })
+        return metrics
+
+    def state_objects(self) -> dict:
+        return {"models": {"nav": self.policy}, "optimizers": {"nav": self.optimizer},
+                "schedulers": {"nav": self.scheduler}, "generators": {"train": self.gen}}
+
+
+TRAINING_SCENES = ("position_exchange", "fence_exit_radial", "cylinder_crossing", "forest_crossing")
+"""Scenes cycled over the environments when ``--scene training`` is given (the PPO comparison's three plus a
+forest)."""
+
+
+def build_scenes(name: str, envs: int) -> list:
+    from warpswarm.scenes import find_scene
+    from warpswarm.scenes.usd import load_scene
+
+    names = [TRAINING_SCENES[e % len(TRAINING_SCENES)] for e in range(envs)] if name == "training" else [name] * envs
+    cache = {}
+    return [cache.setdefault(nm, load_scene(find_scene(nm))) for nm in names]
+
+
+def main(argv=None) -> int:
+    import argparse
+    import dataclasses
+
+    from warpswarm.config import add_dataclass_args, config_from_namespace
+    from warpswarm.loco_train import resolve_device
+    from warpswarm.runs import RunDir, add_run_args, seed_everything
+    from warpswarm.scenes import SceneError
+    from warpswarm.world import WorldError
+
+    parser = argparse.ArgumentParser(prog="train/nav.py", allow_abbrev=False,
+                                     description="Train the swarm's depth navigation policy (Algorithm 1).")
+    add_dataclass_args(parser, NavTrainConfig)
+    add_run_args(parser)
+    parser.add_argument("--n", type=int, default=None, help="robots per environment (alias of --robots-per-env)")
+    parser.add_argument("--test", action="store_true",
+                        help="smoke run for CI: 1 environment, at most 8 robots, 2 optimisation steps of 8 sim steps")
+    args = parser.parse_args(argv)
+    cfg = config_from_namespace(NavTrainConfig, args)
+    if args.n is not None:
+        cfg = dataclasses.replace(cfg, robots_per_env=args.n)
+    if args.test:
+        cfg = dataclasses.replace(cfg, envs=1, robots_per_env=min(cfg.robots_per_env, 8), opt_steps=2,
+                                  sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
+    device = resolve_device(cfg.sim.device)
+    if device == "cpu":
+        torch.set_num_threads(1)
+        print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine); use a small --n", file=sys.stderr)
+    try:
+        scenes = build_scenes(cfg.scene, cfg.envs)
+        for s in scenes:
+            if cfg.robots_per_env > s.max_robots:
+                raise WorldError(f"scene {s.name!r} can spawn at most {s.max_robots} robots, asked for "
+                                 f"{cfg.robots_per_env}")
+    except (SceneError, WorldError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    loco = None
+    if cfg.loco_checkpoint:
+        from warpswarm.checkpoints import load_loco_policy
+
+        loco = load_loco_policy(cfg.loco_checkpoint)
+    run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
+    seed_everything(cfg.seed)
+    trainer = NavTrainer(cfg, scenes, device, loco=loco)
+    start = run.load_latest(**trainer.state_objects()).step if args.resume else 0
+    with run.metrics(start_step=start) as log:
+        bar = run.progress(cfg.opt_steps, initial=start, desc="nav")
+        for step in range(start, cfg.opt_steps):
+            m = trainer.train_step()
+            m.update(trainer.guard.metrics())
+            log.log(step + 1, m)
+            bar.update(1)
+            bar.set_postfix(loss=f"{m['loss/total']:.3f}", success=f"{m['rate/success']:.3f}")
+            periodic = (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.opt_steps
+            run.save_checkpoint(step + 1, periodic=periodic, config=cfg, **trainer.state_objects())
+        bar.close()
+    print(f"done: {run.path} (latest checkpoint {run.latest_path})")
+    return 0
