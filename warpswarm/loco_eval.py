@@ -1,0 +1,155 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Locomotion evaluation: ``python train/loco.py --eval CKPT``.
+
+Drives the robots for ``seconds`` at commanded 0.5, 1.0 and 1.5 m/s forward, sideways and turning (forward at that
+speed with a yaw rate of speed / 1.5 rad/s, see :data:`CONDITIONS`) and reports, per condition, the velocity tracking
+RMSE (realised trunk velocity in the yaw frame vs the command, after a 2 s settling time), the yaw-rate error, the
+number of falls (roll or pitch beyond 0.5 rad or trunk below 0.15 m; a fallen robot is counted once and reset) and
+the joint-torque RMS (PD torque ``kp (q_target - q) - kd qd`` clipped to the effort limits), as JSON, plus a plot
+of commanded vs realised velocity.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import warp as wp
+
+SPEEDS = (0.5, 1.0, 1.5)
+CONDITIONS = {
+    "forward": lambda s: (s, 0.0, 0.0),
+    "sideways": lambda s: (0.0, s, 0.0),
+    "turning": lambda s: (s, 0.0, s / 1.5),
+}
+"""Command (vx, vy [m/s] in the yaw frame, yaw rate [rad/s]) per condition and speed."""
+
+SETTLE = 2.0
+"""Seconds excluded from the tracking statistics after the command starts [s]."""
+
+KP, KD = 40.0, 1.0
+EFFORT = np.array([23.7, 23.7, 45.43] * 4)
+
+
+def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: str = "cpu",
+                    speeds=SPEEDS, conditions=tuple(CONDITIONS), seed: int = 0) -> dict:
+    """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc)."""
+    from warpswarm.gait import TrotGait
+    from warpswarm.policies import loco_observation, wrap_angle, world_to_yaw_frame
+    from warpswarm.rollout import robot_tensors
+    from warpswarm.world import CONTROL_DT, SwarmWorld
+
+    tdev = torch.device(wp.device_to_torch(device))
+    policy = policy.to(tdev).eval()
+    results = {}
+    traces = {}
+    for name in conditions:
+        for speed in speeds:
+            vx, vy, wz = CONDITIONS[name](speed)
+            world = SwarmWorld(None, robots_per_env=robots, device=device, grid_spacing=3.0, seed=seed)
+            r = robot_tensors(world)
+            gen = torch.Generator(device="cpu")
+            gen.manual_seed(seed)
+            gait = TrotGait(robots, device=tdev, generator=gen if tdev.type == "cpu" else None)
+            cmd_v = torch.tensor([vx, vy], device=tdev).expand(robots, 2).contiguous()
+            cmd_w = torch.full((robots,), wz, device=tdev)
+            heading = r.yaw.clone()
+            frames = int(round(seconds / CONTROL_DT))
+            settle = int(round(SETTLE / CONTROL_DT))
+            v_err, w_err, torques, realised = [], [], [], []
+            fallen_ever = np.zeros(robots, dtype=bool)
+            t0 = time.perf_counter()
+            for f in range(frames):
+                with torch.no_grad():
+                    heading = r.yaw + wrap_angle(heading + cmd_w * CONTROL_DT - r.yaw).clamp(-math.pi / 2,
+                                                                                             math.pi / 2)
+                    obs = loco_observation(gait.phase, cmd_v, cmd_w, wrap_angle(heading - r.yaw), r.ang_vel_body,
+                                           r.rpy[:, :2], r.leg_q, r.leg_qd)
+                    q_target = policy.joint_targets(policy(obs))
+                world.set_leg_targets(wp.from_torch(q_target.contiguous()))
+                tau = (KP * (q_target - r.leg_q) - KD * r.leg_qd).cpu().numpy()
+                world.step()
+                gait.advance(CONTROL_DT)
+                fallen = world.turned_over()
+                if fallen.any():
+                    fallen_ever |= fallen
+                    world.reset_robots(np.flatnonzero(fallen))
+                    gait.reset(torch.as_tensor(np.flatnonzero(fallen), device=tdev))
+                v_yaw = world_to_yaw_frame(r.lin_vel[:, :2], r.yaw).cpu().numpy()
+                if f >= settle:
+                    ok = ~fallen_ever
+                    v_err.append(((v_yaw - np.array([vx, vy])) ** 2).sum(-1)[ok])
+                    w_err.append(((r.ang_vel_body[:, 2].cpu().numpy() - wz) ** 2)[ok])
+                    torques.append((np.clip(tau, -EFFORT, EFFORT) ** 2)[ok].ravel())
+                realised.append(v_yaw.mean(0))
+            key = f"{name}_{speed:g}"
+            cat = (lambda xs: np.concatenate(xs) if xs and sum(len(x) for x in xs) else np.array([np.nan]))
+            results[key] = {
+                "command": {"vx": vx, "vy": vy, "yaw_rate": wz},
+                "tracking_rmse_mps": float(np.sqrt(np.mean(cat(v_err)))),
+                "yaw_rate_rmse_radps": float(np.sqrt(np.mean(cat(w_err)))),
+                "falls": int(fallen_ever.sum()),
+                "robots": robots,
+                "torque_rms_nm": float(np.sqrt(np.mean(cat(torques)))),
+                "wall_s": round(time.perf_counter() - t0, 2),
+            }
+            traces[key] = np.asarray(realised)
+    return {"results": results, "traces": traces, "seconds": seconds}
+
+
+def plot_tracking(metrics: dict, path: str | Path) -> None:
+    """Commanded vs realised mean velocity over time, one panel per condition."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conds = sorted({k.rsplit("_", 1)[0] for k in metrics["traces"]})
+    fig, axes = plt.subplots(1, len(conds), figsize=(5 * len(conds), 3.6), squeeze=False)
+    for ax, cond in zip(axes[0], conds):
+        for key, trace in metrics["traces"].items():
+            if not key.startswith(cond + "_"):
+                continue
+            t = np.arange(len(trace)) / 60.0
+            c = metrics["results"][key]["command"]
+            axis = 1 if cond == "sideways" else 0
+            line, = ax.plot(t, trace[:, axis], label=f"{key.rsplit('_', 1)[1]} m/s realised")
+            ax.axhline(c["vy"] if axis else c["vx"], color=line.get_color(), ls="--", lw=1)
+        ax.set_title(f"{cond}: {'v_y' if cond == 'sideways' else 'v_x'} (dashed: command)")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("mean velocity of the swarm [m/s]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots: int = 96,
+                        seconds: float = 20.0) -> dict:
+    """Evaluate a locomotion checkpoint; writes ``loco_eval.json`` and ``loco_tracking.png`` into ``out_dir``."""
+    import os
+
+    from warpswarm.bench import device_name
+    from warpswarm.checkpoints import load_loco_policy
+
+    policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written
+    if device == "cpu":
+        torch.set_num_threads(1)
+    metrics = evaluate_policy(policy, robots=robots, seconds=seconds, device=device)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"checkpoint": str(ckpt), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
+              "seconds": seconds, **{"results": metrics["results"]}}
+    tmp = out / "loco_eval.json.tmp"
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    os.replace(tmp, out / "loco_eval.json")
+    plot_tracking(metrics, out / "loco_tracking.png")
+    for key, r in metrics["results"].items():
+        print(f"{key:14s} rmse {r['tracking_rmse_mps']:.3f} m/s  yaw-rate rmse {r['yaw_rate_rmse_radps']:.3f} "
+              f"rad/s  falls {r['falls']}/{r['robots']}  torque rms {r['torque_rms_nm']:.2f} N m")
+    return report
