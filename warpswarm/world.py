@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
-
 from warpswarm_kernels import swarm as swarm_kernels
 
 GO2_MJCF = Path(__file__).parent / "assets" / "go2.xml"

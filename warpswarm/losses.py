@@ -1,0 +1,218 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Loss-term registry: small named terms, each weighted from config, logged on its own, zero weights skipped.
+
+Modelled on legged_gym's ``_prepare_reward_function``: the registry keeps only the terms with a non-zero weight,
+evaluates each active term once, and returns the weighted sum together with every unweighted term for logging.
+The surrogate terms themselves are computed in Warp (``warpswarm_kernels.losses_nav`` / ``losses_loco``) by the
+torch bridge (:mod:`warpswarm.bridge`), which returns them as one vector per window; the registries made by
+:func:`navigation_loss_registry` and :func:`locomotion_loss_registry` read that vector by name. Torch-side terms
+can be registered next to them with :meth:`LossRegistry.with_terms`.
+
+Default weights are the paper's coefficients (Supplementary Sections 2 and 3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import torch
+from warpswarm_kernels.losses_loco import LOCO_LOSS_TERMS
+from warpswarm_kernels.losses_nav import NAV_LOSS_TERMS
+
+__all__ = [
+    "LOCO_LOSS_TERMS",
+    "NAV_LOSS_TERMS",
+    "LocoLossConfig",
+    "LossRegistry",
+    "LossResult",
+    "NavLossConfig",
+    "locomotion_loss_registry",
+    "navigation_loss_registry",
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class NavLossConfig:
+    """Navigation loss weights (paper, Supplementary Section 2) and term options.
+
+    Attributes:
+        velocity: alpha_v, weight of the velocity loss [-].
+        obstacle: alpha_obs, weight of the obstacle-avoidance loss v_obs (margin - d)_+^2 [-].
+        collision: alpha_c, weight of the collision loss stopgrad(v_obs) softplus(-sharpness d) [-].
+        speed: alpha_spd, weight of ||v_p||^2 [-].
+        acceleration: alpha_acc, weight of ||dv_p/dt||^2 [-].
+        direction: alpha_dir, weight of 1 - cos(f, v_p) [-].
+        target_direction: alpha_tgt, weight of 1 - cos(f, v_tgt) [-].
+        time: alpha_t, weight of -log(||v_p|| + time_eps) [-].
+        velocity_form: "squared" is the paper's ||v_tgt - v_p||^2 on the planned velocity;
+            "moving_average_smooth_l1" is the predecessor's smooth-L1 between the moving average of the surrogate
+            velocity and v_tgt.
+        velocity_window: moving-average window for "moving_average_smooth_l1" [surrogate steps].
+        obstacle_margin: clearance below which the obstacle loss acts [m].
+        collision_sharpness: slope of the collision softplus [1/m].
+        time_eps: offset inside the time loss's log [m/s].
+        cosine_eps: norm softening in the cosine terms [m/s].
+    """
+
+    velocity: float = 1.0
+    obstacle: float = 2.0
+    collision: float = 2.0
+    speed: float = 0.01
+    acceleration: float = 0.01
+    direction: float = 1.0
+    target_direction: float = 0.5
+    time: float = 0.2
+    velocity_form: Literal["squared", "moving_average_smooth_l1"] = "squared"
+    velocity_window: int = 30
+    obstacle_margin: float = 1.0
+    collision_sharpness: float = 32.0
+    time_eps: float = 1.0e-2
+    cosine_eps: float = 1.0e-3
+
+    def __post_init__(self) -> None:
+        if self.velocity_form not in ("squared", "moving_average_smooth_l1"):
+            raise ValueError(f"unknown velocity_form {self.velocity_form!r}")
+        if self.velocity_window < 1:
+            raise ValueError("velocity_window must be >= 1")
+
+    def weights(self) -> dict[str, float]:
+        """Weight per term, in :data:`NAV_LOSS_TERMS` order."""
+        return {name: float(getattr(self, name)) for name in NAV_LOSS_TERMS}
+
+
+@dataclass(frozen=True, kw_only=True)
+class LocoLossConfig:
+    """Locomotion loss weights (paper, Supplementary Section 3) and term options.
+
+    Attributes:
+        velocity: alpha_v, weight of ||v - v_ref||^2 [-].
+        orientation: alpha_R, weight of 1 - cos(theta_R) [-].
+        angular_velocity: alpha_omega, weight of ||w - w_ref||^2 [-].
+        height: alpha_h, weight of (h - h_ref)^2 [-].
+        gravity: alpha_g, weight of the horizontal gravity projection ||g_xy||^2 [-].
+        action: alpha_q, weight of ||q_target - q_stance||^2 [-].
+        torque: alpha_tau, weight of ||tau||^2 [-].
+        swing: alpha_s, weight of the swing-foot tracking loss [-].
+        body_height: h_ref, stance height of the base above the foot-sphere centres: the settled stance base
+            height 0.295 m minus the foot radius 0.022 m (go2.xml) [m].
+    """
+
+    velocity: float = 5.0
+    orientation: float = 2.0
+    angular_velocity: float = 1.0
+    height: float = 1.0e2
+    gravity: float = 1.0
+    action: float = 4.0
+    torque: float = 1.0e-3
+    swing: float = 1.0e2
+    body_height: float = 0.273
+
+    def weights(self) -> dict[str, float]:
+        """Weight per term, in :data:`LOCO_LOSS_TERMS` order."""
+        return {name: float(getattr(self, name)) for name in LOCO_LOSS_TERMS}
+
+
+@dataclass(frozen=True)
+class LossResult:
+    """Weighted total and every active term, unweighted and detached (for logging).
+
+    Attributes:
+        total: scalar weighted sum (differentiable).
+        terms: term name -> unweighted value (detached scalar tensor).
+    """
+
+    total: torch.Tensor
+    terms: dict[str, torch.Tensor]
+
+
+class LossRegistry:
+    """Named loss terms weighted from config; zero-weight terms are never evaluated.
+
+    Args:
+        terms: term name -> callable returning a scalar tensor; all terms get the same call arguments.
+        weights: term name -> weight; must name exactly the registered terms.
+    """
+
+    def __init__(self, terms: Mapping[str, Callable[..., torch.Tensor]], weights: Mapping[str, float]) -> None:
+        unknown = sorted(set(weights) - set(terms))
+        missing = sorted(set(terms) - set(weights))
+        if unknown or missing:
+            raise ValueError(f"loss weights do not match the terms: unknown {unknown}, missing {missing}")
+        self._terms = dict(terms)
+        self._weights = {name: float(weights[name]) for name in terms}
+        self._active = tuple((name, self._weights[name], fn) for name, fn in self._terms.items() if self._weights[name])
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the active (non-zero weight) terms, in registration order."""
+        return tuple(name for name, _, _ in self._active)
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """All weights, including zeros."""
+        return dict(self._weights)
+
+    def enabled(self, order: Sequence[str]) -> list[int]:
+        """1 for every active term of ``order`` and 0 otherwise (the kernels' ``enabled`` flags)."""
+        active = set(self.names)
+        return [int(name in active) for name in order]
+
+    def with_terms(
+        self, terms: Mapping[str, Callable[..., torch.Tensor]], weights: Mapping[str, float]
+    ) -> LossRegistry:
+        """A registry with extra terms (same call arguments) added to these.
+
+        Args:
+            terms: additional term name -> callable.
+            weights: weights of the additional terms.
+        """
+        clash = sorted(set(terms) & set(self._terms))
+        if clash:
+            raise ValueError(f"terms already registered: {clash}")
+        return LossRegistry({**self._terms, **terms}, {**self._weights, **weights})
+
+    def __call__(self, *args: Any, **kwargs: Any) -> LossResult:
+        """Evaluate every active term once and return their weighted sum and the unweighted values.
+
+        Raises:
+            ValueError: if no term is active, or a term is not a scalar.
+        """
+        if not self._active:
+            raise ValueError("every loss weight is zero")
+        total = None
+        logged: dict[str, torch.Tensor] = {}
+        for name, weight, fn in self._active:
+            value = fn(*args, **kwargs)
+            if value.dim() != 0:
+                raise ValueError(f"loss term {name!r} returned shape {tuple(value.shape)}, expected a scalar")
+            logged[name] = value.detach()
+            total = weight * value if total is None else total + weight * value
+        return LossResult(total=total, terms=logged)
+
+
+def _vector_entry(index: int) -> Callable[[Any], torch.Tensor]:
+    def term(outputs: Any) -> torch.Tensor:
+        return outputs.terms[index]
+
+    return term
+
+
+def navigation_loss_registry(config: NavLossConfig) -> LossRegistry:
+    """Registry over the bridge's navigation term vector; call it with :class:`warpswarm.bridge.NavOutputs`.
+
+    Args:
+        config: weights (and options, used by the surrogate itself).
+    """
+    return LossRegistry({name: _vector_entry(i) for i, name in enumerate(NAV_LOSS_TERMS)}, config.weights())
+
+
+def locomotion_loss_registry(config: LocoLossConfig) -> LossRegistry:
+    """Registry over the bridge's locomotion term vector; call it with :class:`warpswarm.bridge.LocoOutputs`.
+
+    Args:
+        config: weights (and the body-height reference, used by the surrogate itself).
+    """
+    return LossRegistry({name: _vector_entry(i) for i, name in enumerate(LOCO_LOSS_TERMS)}, config.weights())
+
