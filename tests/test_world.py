@@ -42,8 +42,7 @@ def test_96_robots_stand_for_10_s(swarm96):
 
 def test_two_robots_driven_into_each_other_separate():
     world = SwarmWorld(None, robots_per_env=2, device="cpu", grid_spacing=1.2)
-    world.spawn_yaw[:] = [0.0, math.pi]
-    world.reset_robots(np.array([0, 1]))
+    world.reset_robots(np.array([0, 1]), xy=np.array([[0.0, 0.0], [1.2, 0.0]]), yaw=np.array([0.0, math.pi]))
     qd = world.state.joint_qd.numpy().reshape(2, 18)
     qd[0, 0], qd[1, 0] = 1.5, -1.5  # 3 m/s closing speed, head on
     world.state.joint_qd.assign(qd.reshape(-1))
