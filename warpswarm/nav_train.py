@@ -65,7 +65,8 @@ class NavTrainer:
             residual absorbs that the robots do not follow the commands).
     """
 
-    def __init__(self, cfg: NavTrainConfig, scenes: list, device: str, loco=None):
+    def __init__(self, cfg: NavTrainConfig, scenes: list, device: str, loco=None, *, env_offset: int = 0,
+                 world_size: int = 1):
         from warpswarm.bridge import NavigationSurrogate, sample_point_mass_response
         from warpswarm.losses import navigation_loss_registry
         from warpswarm.policies import NavPolicy
@@ -74,12 +75,21 @@ class NavTrainer:
         self.cfg = cfg
         self.world = SwarmWorld(scenes, n_envs=len(scenes), robots_per_env=cfg.robots_per_env, device=device,
                                 seed=cfg.seed, substeps=cfg.sim.substeps, contact_gap=cfg.sim.contact_gap,
-                                solver=None if cfg.sim.constraint_solver == "auto" else cfg.sim.constraint_solver)
+                                solver=None if cfg.sim.constraint_solver == "auto" else cfg.sim.constraint_solver,
+                                env_offset=env_offset)
+        self.world_size = world_size
+        # per-environment generators: an environment draws the same robot parameters whichever rank hosts it
+        self.env_gens = []
+        for e in range(len(scenes)):
+            g = torch.Generator(device="cpu")
+            g.manual_seed(cfg.seed * 1_000_003 + env_offset + e)
+            self.env_gens.append(g)
         self.device = torch.device(wp.device_to_torch(self.world.device))
         n = self.world.n_robots
         self.n = n
         self.gen = torch.Generator(device="cpu")
         self.gen.manual_seed(cfg.seed)
+        torch.manual_seed(cfg.seed)  # identical initial weights on every rank
         self.policy = NavPolicy().to(self.device)
         self.optimizer = torch.optim.AdamW(self.policy.parameters(), lr=cfg.lr, betas=cfg.betas,
                                            weight_decay=cfg.weight_decay)
@@ -90,8 +100,6 @@ class NavTrainer:
         self.driver = PolicyDriver(self.world, loco=loco, nav=self.policy, seed=cfg.seed,
                                    sensor=make_sensor(self.world, cfg.camera))
         self.policy.train()
-        lo, hi = cfg.max_speed_range
-        self.driver.max_speed[:] = (lo + (hi - lo) * torch.rand(n, generator=self.gen)).to(self.device)
         self.control_steps = cfg.sim_steps_per_opt_step // NAV_EVERY
         self.surrogate = NavigationSurrogate(num_robots=n, num_control_steps=self.control_steps,
                                              decimation=NAV_EVERY, dt=CONTROL_DT,
@@ -101,15 +109,32 @@ class NavTrainer:
         obstacles = [scene_obstacles_xy(s) for s in scenes]
         self.surrogate.set_obstacles(cylinders=[o[0] for o in obstacles], boxes=[o[1] for o in obstacles])
         self.registry = navigation_loss_registry(loss_config(cfg))
-        delay, alpha = sample_point_mass_response(n, CONTROL_DT, generator=self.gen)
-        self.delay, self.alpha = delay.to(self.device), alpha.to(self.device)
+        self.delay = torch.zeros(n, dtype=torch.int32, device=self.device)
+        self.alpha = torch.zeros(n, device=self.device)
         self._sample_response = sample_point_mass_response
+        self.draw_robot_parameters(torch.arange(n))
         self.cmd_history = torch.zeros(2, n, 3, device=self.device)
         self.v_lag = torch.zeros(n, 3, device=self.device)
         self.episode_start = torch.zeros(n, device=self.device)
         self.guard = NanGuard()
         self.sim_time = 0.0
         self.totals = {"success": 0, "timeout": 0, "turnover": 0}
+
+    def draw_robot_parameters(self, ids: torch.Tensor) -> None:
+        """Per-robot maximum speed, point-mass delay and lag, and gait frequency, drawn from the generator of each
+        robot's environment."""
+        per = self.cfg.robots_per_env
+        lo, hi = self.cfg.max_speed_range
+        f_lo, f_hi = self.driver.gait.freq_range
+        ids = ids.cpu()
+        for e in torch.unique(ids // per).tolist():
+            sel = ids[ids // per == e]
+            g = self.env_gens[e]
+            k = sel.numel()
+            self.driver.max_speed[sel] = (lo + (hi - lo) * torch.rand(k, generator=g)).to(self.device)
+            d, a = self._sample_response(k, CONTROL_DT, generator=g)
+            self.delay[sel], self.alpha[sel] = d.to(self.device), a.to(self.device)
+            self.driver.gait.freq[sel] = (f_lo + (f_hi - f_lo) * torch.rand(k, generator=g)).to(self.device)
 
     def rollout(self):
         """One window: 80 sim steps, 20 navigation commands with gradients; returns (cmd, heading, window)."""
@@ -155,6 +180,8 @@ class NavTrainer:
         result = self.registry(out)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
+        if self.world_size > 1:
+            average_gradients(self.policy, self.world_size)
         grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
         guard = self.guard.step(self.optimizer, result.total, per_robot=[w["positions"].transpose(0, 1)])
         self.scheduler.step()
@@ -176,10 +203,7 @@ class NavTrainer:
             self.world.reset_robots(ids.cpu().numpy())
             self.driver.reset(ids.cpu().numpy())
             self.episode_start[ids] = self.sim_time
-            lo, hi = self.cfg.max_speed_range
-            self.driver.max_speed[ids] = (lo + (hi - lo) * torch.rand(ids.numel(), generator=self.gen)).to(self.device)
-            d, a = self._sample_response(ids.numel(), CONTROL_DT, generator=self.gen)
-            self.delay[ids], self.alpha[ids] = d.to(self.device), a.to(self.device)
+            self.draw_robot_parameters(ids)
             self.v_lag[ids] = 0.0
             self.cmd_history[:, ids] = 0.0
         dt = time.perf_counter() - t0
@@ -199,7 +223,27 @@ class NavTrainer:
 
     def state_objects(self) -> dict:
         return {"models": {"nav": self.policy}, "optimizers": {"nav": self.optimizer},
-                "schedulers": {"nav": self.scheduler}, "generators": {"train": self.gen}}
+                "schedulers": {"nav": self.scheduler},
+                "generators": {"train": self.gen, **{f"env{e}": g for e, g in enumerate(self.env_gens)}}}
+
+
+def average_gradients(module: torch.nn.Module, world_size: int) -> None:
+    """Average the parameter gradients over all ranks (one flattened all-reduce).
+
+    This is the gradient averaging DistributedDataParallel performs; it is done by hand because the recurrent
+    policy is called once per control step (20 times) before a single backward, which DDP's reducer does not allow
+    without ``static_graph``.
+    """
+    import torch.distributed as dist
+
+    grads = [p.grad for p in module.parameters() if p.grad is not None]
+    flat = torch.cat([g.reshape(-1) for g in grads])
+    dist.all_reduce(flat)
+    flat /= world_size
+    offset = 0
+    for g in grads:
+        g.copy_(flat[offset:offset + g.numel()].view_as(g))
+        offset += g.numel()
 
 
 TRAINING_SCENES = ("position_exchange", "fence_exit_radial", "cylinder_crossing", "forest_crossing")
@@ -214,6 +258,39 @@ def build_scenes(name: str, envs: int) -> list:
     names = [TRAINING_SCENES[e % len(TRAINING_SCENES)] for e in range(envs)] if name == "training" else [name] * envs
     cache = {}
     return [cache.setdefault(nm, load_scene(find_scene(nm))) for nm in names]
+
+
+def init_distributed(device_name: str) -> dict:
+    """Join the process group when launched by ``torchrun`` (``WORLD_SIZE`` > 1): gloo on CPUs, NCCL on GPUs (one
+    GPU per local rank, NVLink multicast off). A single process is world size 1 with no group."""
+    import os
+
+    from warpswarm.loco_train import resolve_device
+
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    device = resolve_device(device_name)
+    if world_size == 1:
+        return {"rank": 0, "world_size": 1, "device": device, "initialized": False}
+    import torch.distributed as dist
+
+    if device.startswith("cuda"):
+        os.environ.setdefault("NCCL_NVLS_ENABLE", "0")
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        device = f"cuda:{local}"
+        torch.cuda.set_device(local)
+    dist.init_process_group(backend="nccl" if device.startswith("cuda") else "gloo")
+    return {"rank": rank, "world_size": world_size, "device": device, "initialized": True}
+
+
+def load_for_all_ranks(trainer, path, runs_root: str, run_name: str) -> int:
+    """Resume every rank from rank 0's latest checkpoint (all ranks read the same file)."""
+    from pathlib import Path
+
+    from warpswarm.runs import load_checkpoint
+
+    latest = Path(runs_root) / run_name / "checkpoints" / "latest.pt"
+    return load_checkpoint(path or latest, **trainer.state_objects()).step
 
 
 def main(argv=None) -> int:
@@ -231,47 +308,73 @@ def main(argv=None) -> int:
     add_dataclass_args(parser, NavTrainConfig)
     add_run_args(parser)
     parser.add_argument("--n", type=int, default=None, help="robots per environment (alias of --robots-per-env)")
+    parser.add_argument("--dump-params", default=None, help="write each rank's final policy weights to PATH.rank<r>.pt")
     parser.add_argument("--test", action="store_true",
-                        help="smoke run for CI: 1 environment, at most 8 robots, 2 optimisation steps of 8 sim steps")
+                        help="smoke run for CI: 1 environment of --n robots, 2 optimisation steps of 8 sim steps")
     args = parser.parse_args(argv)
     cfg = config_from_namespace(NavTrainConfig, args)
     if args.n is not None:
         cfg = dataclasses.replace(cfg, robots_per_env=args.n)
     if args.test:
-        cfg = dataclasses.replace(cfg, envs=1, robots_per_env=min(cfg.robots_per_env, 8), opt_steps=2,
+        cfg = dataclasses.replace(cfg, envs=1, opt_steps=2,
                                   sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
-    device = resolve_device(cfg.sim.device)
+    dist_ctx = init_distributed(cfg.sim.device)
+    rank, world_size = dist_ctx["rank"], dist_ctx["world_size"]
+    device = dist_ctx["device"]
+    if cfg.envs % world_size:
+        print(f"error: --envs {cfg.envs} does not split over {world_size} processes", file=sys.stderr)
+        return 2
+    envs_here = cfg.envs // world_size
     if device == "cpu":
         torch.set_num_threads(1)
-        print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine); use a small --n", file=sys.stderr)
+        if rank == 0:
+            print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine); use a small --n", file=sys.stderr)
     try:
-        scenes = build_scenes(cfg.scene, cfg.envs)
-        for s in scenes:
+        all_scenes = build_scenes(cfg.scene, cfg.envs)
+        for s in all_scenes:
             if cfg.robots_per_env > s.max_robots:
                 raise WorldError(f"scene {s.name!r} can spawn at most {s.max_robots} robots, asked for "
                                  f"{cfg.robots_per_env}")
     except (SceneError, WorldError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    scenes = all_scenes[rank * envs_here:(rank + 1) * envs_here]
     loco = None
     if cfg.loco_checkpoint:
         from warpswarm.checkpoints import load_loco_policy
 
         loco = load_loco_policy(cfg.loco_checkpoint)
-    run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
-    seed_everything(cfg.seed)
-    trainer = NavTrainer(cfg, scenes, device, loco=loco)
-    start = run.load_latest(**trainer.state_objects()).step if args.resume else 0
-    with run.metrics(start_step=start) as log:
-        bar = run.progress(cfg.opt_steps, initial=start, desc="nav")
-        for step in range(start, cfg.opt_steps):
-            m = trainer.train_step()
-            m.update(trainer.guard.metrics())
+    run = None
+    if rank == 0:
+        run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
+    seed_everything(cfg.seed + rank)  # per-rank seeds; the policy's initial weights use cfg.seed on every rank
+    trainer = NavTrainer(cfg, scenes, device, loco=loco, env_offset=rank * envs_here, world_size=world_size)
+    start = 0
+    if args.resume:
+        path = (run.latest_path if rank == 0 else None)
+        start = load_for_all_ranks(trainer, path, args.runs_root, cfg.run_name)
+    log = run.metrics(start_step=start) if run else None
+    bar = run.progress(cfg.opt_steps, initial=start, desc="nav") if run else None
+    for step in range(start, cfg.opt_steps):
+        m = trainer.train_step()
+        m.update(trainer.guard.metrics())
+        if run:
             log.log(step + 1, m)
             bar.update(1)
             bar.set_postfix(loss=f"{m['loss/total']:.3f}", success=f"{m['rate/success']:.3f}")
             periodic = (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.opt_steps
             run.save_checkpoint(step + 1, periodic=periodic, config=cfg, **trainer.state_objects())
-        bar.close()
+    if args.dump_params:
+        torch.save({k: v.detach().cpu() for k, v in trainer.policy.state_dict().items()},
+                   f"{args.dump_params}.rank{rank}.pt")
+    if dist_ctx["initialized"]:
+        import torch.distributed as dist
+
+        dist.barrier()
+        dist.destroy_process_group()
+    if run is None:
+        return 0
+    log.close()
+    bar.close()
     print(f"done: {run.path} (latest checkpoint {run.latest_path})")
     return 0

@@ -174,7 +174,9 @@ class SwarmWorld:
         substeps: physics steps per control step (dt = 1/60/substeps).
         contact_gap: contact detection gap [m]; Newton's 0.1 m default makes ~55 mostly inactive contacts per robot.
         grid_spacing: robot spacing [m] on flat ground (``scene=None``).
-        seed: seed of the spawn/goal sampler.
+        seed: seed of the spawn/goal sampler; environment ``e`` draws from its own generator seeded with
+            ``(seed, env_offset + e)``, so an environment samples the same episodes whichever process hosts it.
+        env_offset: global index of this world's first environment (set by multi-process training).
         solver: MuJoCo constraint solver (``"newton"`` or ``"cg"``); ``None`` picks Newton on the CPU and CG on the
             GPU (the dense Newton solver scales ~cubically with robots in one world on MuJoCo-Warp).
     """
@@ -193,6 +195,7 @@ class SwarmWorld:
         grid_spacing: float = 1.0,
         seed: int = 0,
         solver: str | None = None,
+        env_offset: int = 0,
     ):
         import newton
 
@@ -235,7 +238,7 @@ class SwarmWorld:
         self.layout_kind = layout
         self.substeps = substeps
         self.sim_dt = CONTROL_DT / substeps
-        self.rng = np.random.default_rng(seed)
+        self.env_rngs = [np.random.default_rng([seed, env_offset + e]) for e in range(n_envs)]
         self.sim_time = 0.0
 
         n = n_envs * robots_per_env
@@ -369,7 +372,7 @@ class SwarmWorld:
                 goal_xy[sl] = spawn_xy[sl] + np.array([10.0, 0.0])
                 self._grid_xy = spawn_xy[sl].copy()
             else:
-                ep = self.scenes[e].sample_episode(robots_per_env, self.rng)
+                ep = self.scenes[e].sample_episode(robots_per_env, self.env_rngs[e])
                 self.episodes[e] = ep
                 spawn_xy[sl], spawn_yaw[sl], goal_xy[sl], group[sl] = ep.spawn_xy, ep.spawn_yaw, ep.goal_xy, ep.group
         return spawn_xy, spawn_yaw, goal_xy, group
@@ -463,10 +466,10 @@ class SwarmWorld:
             sl = slice(e * lay.robots_per_env, (e + 1) * lay.robots_per_env)
             sel = idx[lay.robot_env[idx] == e]
             if self.scenes[e] is None:
-                self._respawn_flat(sel, pos, sl)
+                self._respawn_flat(sel, pos, sl, self.env_rngs[e])
                 continue
             local = sel - e * lay.robots_per_env
-            ep = self.scenes[e].resample(self.episodes[e], local, self.rng, occupied_xy=pos[sl])
+            ep = self.scenes[e].resample(self.episodes[e], local, self.env_rngs[e], occupied_xy=pos[sl])
             self.episodes[e] = ep
             self.spawn_xy[sel], self.spawn_yaw[sel] = ep.spawn_xy[local], ep.spawn_yaw[local]
             self.goal_xy[sel], self.group[sel] = ep.goal_xy[local], ep.group[local]
@@ -489,7 +492,7 @@ class SwarmWorld:
         self.leg_targets.assign(lt)
         self.read_state()
 
-    def _respawn_flat(self, sel: np.ndarray, pos: np.ndarray, env_slice: slice) -> None:
+    def _respawn_flat(self, sel: np.ndarray, pos: np.ndarray, env_slice: slice, rng: np.random.Generator) -> None:
         """Flat ground: respawn each robot at its grid spot, or at a random free spot of the grid's area when
         another robot stands within 0.8 m of it."""
         occupied = pos[env_slice].copy()
@@ -502,9 +505,9 @@ class SwarmWorld:
             for _ in range(200):
                 if others.size == 0 or np.min(np.linalg.norm(others - cand, axis=1)) > 0.8:
                     break
-                cand = self.rng.uniform(lo, hi)
+                cand = rng.uniform(lo, hi)
             self.spawn_xy[r] = cand
-            self.spawn_yaw[r] = self.rng.uniform(-math.pi, math.pi)
+            self.spawn_yaw[r] = rng.uniform(-math.pi, math.pi)
             occupied[r - base] = cand
             self.goal_xy[r] = cand + np.array([10.0, 0.0])
 
@@ -519,7 +522,7 @@ class SwarmWorld:
             "leg_targets": self.leg_targets.numpy().copy(),
             "spawn_xy": self.spawn_xy.copy(), "spawn_yaw": self.spawn_yaw.copy(),
             "goal_xy": self.goal_xy.copy(), "group": self.group.copy(),
-            "episodes": list(self.episodes), "rng": self.rng.bit_generator.state, "sim_time": self.sim_time,
+            "episodes": list(self.episodes), "rng": [g.bit_generator.state for g in self.env_rngs], "sim_time": self.sim_time,
         }
         if self.backend == "mujoco_cpu":
             d = self.solver.mj_data
@@ -537,7 +540,8 @@ class SwarmWorld:
         self.goal_xy[:], self.group[:] = saved["goal_xy"], saved["group"]
         self.goal_xy_wp.assign(self.goal_xy.astype(np.float32))
         self.episodes = list(saved["episodes"])
-        self.rng.bit_generator.state = saved["rng"]
+        for g, state in zip(self.env_rngs, saved["rng"], strict=True):
+            g.bit_generator.state = state
         self.sim_time = saved["sim_time"]
         if "mj" in saved and self.backend == "mujoco_cpu":
             d = self.solver.mj_data
