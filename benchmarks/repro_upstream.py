@@ -58,7 +58,8 @@ if __name__ == "__main__":
     what, sizes = sys.argv[1], [int(x) for x in sys.argv[2:]]
     for s in sizes:
         if what == "newton":
-            print(f"robots={s:5d}  stock SolverMuJoCo build: self-collisions off {newton_build(s, False, False):8.2f} s, "
+            off = newton_build(s, False, False)
+            print(f"robots={s:5d}  stock SolverMuJoCo build: self-collisions off {off:8.2f} s, "
                   f"on {newton_build(s, False, True):8.2f} s;  SwarmSolverMuJoCo (on) {newton_build(s, True):8.2f} s",
                   flush=True)
         else:

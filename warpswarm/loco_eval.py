@@ -39,7 +39,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                     speeds=SPEEDS, conditions=tuple(CONDITIONS), seed: int = 0) -> dict:
     """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc)."""
     from warpswarm.gait import TrotGait
-    from warpswarm.policies import loco_observation, wrap_angle, world_to_yaw_frame
+    from warpswarm.policies import loco_observation, world_to_yaw_frame, wrap_angle
     from warpswarm.rollout import robot_tensors
     from warpswarm.world import CONTROL_DT, SwarmWorld
 

@@ -258,7 +258,8 @@ class LocoTrainer:
             foot_ref.append(self.gait.swing_reference(hip_positions(r.pos, r.quat), r.lin_vel, v_world))
             snaps.append(self._snapshot())
         window = {key: torch.stack([s[key] for s in snaps]) for key in snaps[0]}
-        window.update(stance=torch.stack(contact), swing=torch.stack(swing), foot_ref=torch.stack(foot_ref), v_ref=torch.stack(v_ref),
+        window.update(stance=torch.stack(contact), swing=torch.stack(swing), foot_ref=torch.stack(foot_ref),
+                      v_ref=torch.stack(v_ref),
                       yaw_ref=torch.stack(yaw_ref), yaw_rate_ref=torch.stack(yaw_rate_ref),
                       obs=torch.stack(observations))
         return torch.stack(targets), window
@@ -381,7 +382,8 @@ def world_state_to_tensors(world: SwarmWorld) -> dict:
     out["rng"] = raw["rng"]
     out["sim_time"] = raw["sim_time"]
     if "mj" in raw:
-        out["mj"] = {k: (torch.from_numpy(np.array(v)) if isinstance(v, np.ndarray) else v) for k, v in raw["mj"].items()}
+        out["mj"] = {k: (torch.from_numpy(np.array(v)) if isinstance(v, np.ndarray) else v)
+                     for k, v in raw["mj"].items()}
     return out
 
 

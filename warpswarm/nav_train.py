@@ -298,7 +298,6 @@ def main(argv=None) -> int:
     import dataclasses
 
     from warpswarm.config import add_dataclass_args, config_from_namespace
-    from warpswarm.loco_train import resolve_device
     from warpswarm.runs import RunDir, add_run_args, seed_everything
     from warpswarm.scenes import SceneError
     from warpswarm.world import WorldError

@@ -522,7 +522,8 @@ class SwarmWorld:
             "leg_targets": self.leg_targets.numpy().copy(),
             "spawn_xy": self.spawn_xy.copy(), "spawn_yaw": self.spawn_yaw.copy(),
             "goal_xy": self.goal_xy.copy(), "group": self.group.copy(),
-            "episodes": list(self.episodes), "rng": [g.bit_generator.state for g in self.env_rngs], "sim_time": self.sim_time,
+            "episodes": list(self.episodes), "rng": [g.bit_generator.state for g in self.env_rngs],
+            "sim_time": self.sim_time,
         }
         if self.backend == "mujoco_cpu":
             d = self.solver.mj_data

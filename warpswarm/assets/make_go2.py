@@ -14,7 +14,8 @@ LEGS = ("FL", "FR", "RL", "RR")
 JOINTS = ("hip", "thigh", "calf")
 
 # URDF figures. Inertia as (ixx, iyy, izz, ixy, ixz, iyz) [kg m^2], positions [m], angles [rad].
-TRUNK = dict(mass=6.921, com=(0.021112, 0.0, -0.005366), inertia=(0.02448, 0.098077, 0.107, 0.00012166, 0.0014849, -3.12e-05))
+TRUNK = dict(mass=6.921, com=(0.021112, 0.0, -0.005366),
+             inertia=(0.02448, 0.098077, 0.107, 0.00012166, 0.0014849, -3.12e-05))
 TRUNK_BOX = (0.3762, 0.0935, 0.114)
 HEAD_UPPER = dict(pos=(0.285, 0.0, 0.01), radius=0.05, length=0.09)
 HEAD_LOWER = dict(pos=(0.293, 0.0, -0.06), radius=0.047)  # Head_upper + (0.008, 0, -0.07)
@@ -122,7 +123,8 @@ def build_mjcf() -> str:
             f'fullinertia="{_f(*calf_i["inertia"])}"/>',
             f'            <joint name="{leg}_calf_joint" type="hinge" axis="0 1 0" range="{_f(*LIMITS["calf"])}" '
             f'actuatorfrcrange="{_f(-EFFORT["calf"], EFFORT["calf"])}"/>',
-            f'            <geom name="{leg}_calf" type="cylinder" size="{_f(calf_r, 0.06)}" pos="{_f(calf_x, 0, -0.06)}" '
+            f'            <geom name="{leg}_calf" type="cylinder" size="{_f(calf_r, 0.06)}" '
+            f'pos="{_f(calf_x, 0, -0.06)}" '
             f'euler="{_f(0, calf_tilt, 0)}"/>',
             f'            <geom name="{leg}_calflower" type="cylinder" size="0.011 0.0325" pos="0.02 0 -0.148" '
             f'euler="0 0.05 0"/>',
@@ -130,7 +132,8 @@ def build_mjcf() -> str:
             f'euler="0 0.53 0"/>',
             f'            <body name="{leg}_foot" pos="0 0 {-CALF_LENGTH}">',
             f'              <inertial pos="0 0 0" mass="{FOOT_MASS}" diaginertia="9.6e-06 9.6e-06 9.6e-06"/>',
-            f'              <geom name="{leg}_foot" type="sphere" size="{FOOT_RADIUS}" pos="-0.002 0 0" friction="1.0 0.02 0.01"/>',
+            f'              <geom name="{leg}_foot" type="sphere" size="{FOOT_RADIUS}" pos="-0.002 0 0" '
+            'friction="1.0 0.02 0.01"/>',
             "            </body>",
             "          </body>",
             "        </body>",
