@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n", type=int, default=384)
     p.add_argument("--steps", type=int, default=80)
     p.add_argument("--device", default=None)
+    p.add_argument("--no-sim", action="store_true", help="skip the simulation baseline")
     p.add_argument("--json", action="store_true")
 
     args = parser.parse_args(argv)
@@ -140,6 +141,17 @@ def main(argv: list[str] | None = None) -> int:
         from warpswarm.bench_surrogate import run_surrogate_bench
 
         result = run_surrogate_bench(args.n, device, steps=args.steps)
+        if not args.no_sim:
+            # the simulation baseline in the same command: the same robots as environments of 96
+            envs = max(1, args.n // 96)
+            sim = bench_sim(args.n // envs, envs, device, seconds=1.0)
+            step_ms = sim["ms_per_step"]
+            result["sim"] = {k: sim[k] for k in ("card", "robots", "envs", "layout", "ms_per_step",
+                                                  "robot_steps_per_s")}
+            result["sim_forward_ms_for_steps"] = round(step_ms * args.steps, 3)
+            for part in ("nav", "loco"):
+                graph = result[part].get("graph") or result[part]["launch"]
+                result[f"{part}_backward_share_of_sim"] = round(graph["backward_ms"] / (step_ms * args.steps), 5)
     _print(result, args.json)
     return 0
 
