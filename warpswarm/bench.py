@@ -75,7 +75,8 @@ def bench_sim(n: int, envs: int, device: str, seconds: float, backend: str = "au
         "card": device_name(str(world.device)),
         "backend": world.backend,
         "layout": world.layout_kind,
-        "solver": solver or ("newton" if world.backend == "mujoco_cpu" else "cg"),
+        "solver": (solver or ("newton" if world.backend == "mujoco_cpu" else "cg")) if world.backend.startswith("mujoco")
+        else world.backend,
         "robots": robots,
         "envs": envs,
         "robots_per_env": n,
@@ -107,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--envs", type=int, default=1, help="environments")
     p.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds to time")
-    p.add_argument("--backend", default="auto", choices=["auto", "mujoco_cpu", "mujoco_warp"])
+    p.add_argument("--backend", default="auto", choices=["auto", "mujoco_cpu", "mujoco_warp", "xpbd", "featherstone"])
     p.add_argument("--layout", default="auto", choices=["auto", "shared", "worlds"])
     p.add_argument("--solver", default=None, choices=["newton", "cg"])
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -48,6 +48,13 @@ FALLEN_HEIGHT = 0.15
 """A trunk below this height [m] counts as fallen."""
 
 
+BACKENDS = ("mujoco_cpu", "mujoco_warp", "xpbd", "featherstone")
+"""Forward engines: MuJoCo's C engine (CPU), MuJoCo-Warp, and Newton's XPBD and Featherstone solvers (the
+alternatives of the simulator benchmark; same model, gains and timestep)."""
+
+NEWTON_NATIVE = ("xpbd", "featherstone")
+
+
 class WorldError(ValueError):
     """Raised for a swarm world that cannot be built as asked (too many robots, unknown backend, ...)."""
 
@@ -167,8 +174,9 @@ class SwarmWorld:
         n_envs: number of environments.
         robots_per_env: robots per environment.
         device: Warp device; ``None`` picks the GPU when there is one.
-        backend: ``"mujoco_cpu"`` (MuJoCo's C engine, CPU, shared layout only), ``"mujoco_warp"`` (GPU), or
-            ``"auto"`` (C engine on the CPU, MuJoCo-Warp on the GPU).
+        backend: ``"mujoco_cpu"`` (MuJoCo's C engine, CPU, shared layout only), ``"mujoco_warp"`` (GPU),
+            ``"xpbd"`` / ``"featherstone"`` (Newton's own solvers with its SAP collision pipeline; benchmark
+            candidates), or ``"auto"`` (C engine on the CPU, MuJoCo-Warp on the GPU).
         layout: ``"shared"``, ``"worlds"`` or ``"auto"`` (shared on the CPU, one world per env on the GPU when
             there are several environments).
         substeps: physics steps per control step (dt = 1/60/substeps).
@@ -207,14 +215,16 @@ class SwarmWorld:
         self.device = wp.get_device(device or default_device())
         if backend == "auto":
             backend = "mujoco_cpu" if self.device.is_cpu else "mujoco_warp"
-        if backend not in ("mujoco_cpu", "mujoco_warp"):
-            raise WorldError(f"unknown backend {backend!r}; choose mujoco_cpu, mujoco_warp or auto")
+        if backend not in BACKENDS:
+            raise WorldError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)} or auto")
         if backend == "mujoco_cpu" and not self.device.is_cpu:
             raise WorldError("backend mujoco_cpu runs on the CPU device only")
         if layout == "auto":
             layout = "worlds" if (backend == "mujoco_warp" and n_envs > 1) else "shared"
         if layout not in ("shared", "worlds"):
             raise WorldError(f"unknown layout {layout!r}; choose shared, worlds or auto")
+        if layout == "worlds" and backend in NEWTON_NATIVE:
+            raise WorldError(f"backend {backend} is benchmarked in one shared world only: use layout='shared'")
         if layout == "worlds" and backend == "mujoco_cpu":
             raise WorldError("MuJoCo's C engine simulates one world only: use layout='shared' on the CPU")
         if isinstance(scene, (list, tuple)):
@@ -252,6 +262,13 @@ class SwarmWorld:
         newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
         robot.rigid_gap = contact_gap
         robot.add_mjcf(str(GO2_MJCF), enable_self_collisions=True)
+        if backend in NEWTON_NATIVE:
+            # Newton's own solvers drive joints through joint_target_ke/kd; MuJoCo reads the MJCF actuators instead
+            # (setting both would double the gains there). Same gains as go2.xml.
+            for d in range(6, robot.joint_dof_count):
+                robot.joint_target_ke[d] = 40.0
+                robot.joint_target_kd[d] = 1.0
+                robot.joint_target_mode[d] = int(newton.JointTargetMode.POSITION)
         bodies_per_robot = robot.body_count
         coords_per_robot = robot.joint_coord_count
         dofs_per_robot = robot.joint_dof_count
@@ -295,19 +312,30 @@ class SwarmWorld:
         if self.model.body_count != n * bodies_per_robot:
             raise WorldError(f"expected {n * bodies_per_robot} bodies, Newton built {self.model.body_count}")
 
-        solver_cls = _make_solver_class()
-        if solver is None:
-            solver = "newton" if backend == "mujoco_cpu" else "cg"
-        per_world = n if layout == "shared" else robots_per_env
-        self.solver = solver_cls(
-            self.model,
-            use_mujoco_cpu=backend == "mujoco_cpu",
-            separate_worlds=layout == "worlds",
-            solver=solver,
-            nconmax=48 * per_world,
-            njmax=216 * per_world,
-            njmax_nnz=216 * per_world * 40,
-        )
+        self.collision = None
+        self.contacts = None
+        if backend in NEWTON_NATIVE:
+            # candidates of the simulator benchmark: Newton's collision pipeline (SAP broad phase) + XPBD/Featherstone
+            self.collision = newton.CollisionPipeline(self.model, broad_phase="sap")
+            self.contacts = self.collision.contacts()
+            if backend == "xpbd":
+                self.solver = newton.solvers.SolverXPBD(self.model, iterations=4)
+            else:
+                self.solver = newton.solvers.SolverFeatherstone(self.model)
+        else:
+            solver_cls = _make_solver_class()
+            if solver is None:
+                solver = "newton" if backend == "mujoco_cpu" else "cg"
+            per_world = n if layout == "shared" else robots_per_env
+            self.solver = solver_cls(
+                self.model,
+                use_mujoco_cpu=backend == "mujoco_cpu",
+                separate_worlds=layout == "worlds",
+                solver=solver,
+                nconmax=48 * per_world,
+                njmax=216 * per_world,
+                njmax_nnz=216 * per_world * 40,
+            )
 
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
@@ -407,7 +435,10 @@ class SwarmWorld:
                   inputs=[self.leg_targets, self.layout.coords_per_robot], outputs=[self.control.joint_target_q],
                   device=self.device)
         for _ in range(self.substeps):
-            self.solver.step(self.state_0, self.state_1, self.control, None, self.sim_dt)
+            if self.collision is not None:
+                self.state_0.clear_forces()
+                self.collision.collide(self.state_0, self.contacts)
+            self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.sim_dt)
             self.state_0, self.state_1 = self.state_1, self.state_0
         if self.substeps % 2 == 1:
             self.state_1.assign(self.state_0)
