@@ -238,7 +238,6 @@ class LocoTrainer:
             # the surrogate's ground-reaction forces come from the feet actually on the ground in the simulation
             # (foot-sphere centre within 1.5 cm of its resting height); the gait's swing mask drives the swing loss
             contact.append((foot_positions(self.world)[..., 2] < CONTACT_HEIGHT).float())
-            swing.append(self.gait.swing.float())
             # references for step k+1: the heading advances with the yaw-rate command, kept within
             # max_heading_offset of the actual yaw (the navigation policy's planned-heading bound)
             lim = self.cfg.max_heading_offset
@@ -256,6 +255,9 @@ class LocoTrainer:
             self.gait.latch_liftoff(feet, events.lifted)
             r = self.robot
             foot_ref.append(self.gait.swing_reference(hip_positions(r.pos, r.quat), r.lin_vel, v_world))
+            # the swing mask of the same instant as the reference (after the clock advanced): a foot that has just
+            # touched down gets its lift-off point as reference, which must not count as a swing target
+            swing.append(self.gait.swing.float())
             snaps.append(self._snapshot())
         window = {key: torch.stack([s[key] for s in snaps]) for key in snaps[0]}
         window.update(stance=torch.stack(contact), swing=torch.stack(swing), foot_ref=torch.stack(foot_ref),
