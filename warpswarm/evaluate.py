@@ -1,0 +1,276 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Swarm navigation evaluation: ``python train/eval.py --scene circular_fence --n 24 --policy CKPT --json out.json
+--plot out.png`` (or ``--controller flocking|depth_bins|straight``).
+
+The scene runs to its horizon (or ``--seconds``). ``--seeds K`` runs K independent episodes side by side as K
+environments of one world; environment ``e`` samples its spawns and goals with the generator ``(seed, e)``, so seed
+``e`` of a run is the same episode whatever K is. Robots are not reset after success: they stop being counted
+(:mod:`warpswarm.metrics` gives every definition). The run stops early once every robot has succeeded or turned over.
+The JSON holds one :func:`warpswarm.metrics.summarize` dict per seed and their aggregate; the PNG shows the
+completion curves and the minimum robot–robot and robot–obstacle distances with the paper's safety lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from warpswarm.metrics import (
+    OBSTACLE_SAFETY_DISTANCE,
+    ROBOT_SAFETY_DISTANCE,
+    EpisodeRecord,
+    event_frames,
+    progress_curve,
+    proximity,
+    summarize,
+)
+
+
+class EvalError(ValueError):
+    """An evaluation that cannot run as asked (unknown scene or controller, too many robots, missing checkpoint)."""
+
+
+def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True) -> EpisodeRecord:
+    """Step ``world`` under ``driver`` for up to ``frames`` control steps and record every frame.
+
+    Args:
+        world: a freshly built :class:`warpswarm.world.SwarmWorld`.
+        driver: a :class:`warpswarm.rollout.PolicyDriver` (or :class:`warpswarm.baselines.ControllerDriver`).
+        frames: horizon in 60 Hz control steps.
+        progress: show a tqdm bar over the frames.
+        stop_when_done: stop once every robot has succeeded or turned over.
+
+    Returns:
+        The :class:`EpisodeRecord` (obstacles from the world's scenes).
+    """
+    from tqdm import tqdm
+
+    from warpswarm.nav_train import scene_obstacles_xy
+    from warpswarm.world import CONTROL_DT
+
+    n = world.n_robots
+    pos = np.zeros((frames, n, 2))
+    rpy = np.zeros((frames, n, 3))
+    vel = np.zeros((frames, n, 2))
+    in_goal = np.zeros((frames, n), dtype=bool)
+    done = np.zeros(n, dtype=bool)
+    last = frames
+    bar = tqdm(range(frames), desc="evaluating", unit="frame", disable=not progress, leave=False)
+    for k in bar:
+        if hasattr(driver, "active"):
+            driver.active = ~done
+        driver.act()
+        world.step()
+        rs = world.robot_state
+        pos[k] = rs.pos.numpy()[:, :2]
+        rpy[k] = rs.rpy.numpy()
+        vel[k] = rs.lin_vel.numpy()[:, :2]
+        in_goal[k] = world.reached_goal()
+        done |= in_goal[k] | world.turned_over()
+        if progress and k % 30 == 0:
+            bar.set_postfix(done=f"{int(done.sum())}/{n}")
+        if stop_when_done and done.all():
+            last = k + 1
+            break
+    bar.close()
+    geometry = [scene_obstacles_xy(s) for s in world.scenes]
+    horizon = frames * CONTROL_DT
+    return EpisodeRecord(t=(np.arange(last) + 1) * CONTROL_DT, pos=pos[:last], rpy=rpy[:last], vel=vel[:last],
+                         in_goal=in_goal[:last], robot_env=world.layout.robot_env, cylinders=[g[0] for g in geometry],
+                         boxes=[g[1] for g in geometry], horizon=horizon)
+
+
+def _aggregate(per_seed: list[dict]) -> dict:
+    """Mean (and, where defined for every seed, min/max) of the numeric per-seed metrics; outcome counts summed."""
+    out = {"seeds": len(per_seed), "outcomes": {}}
+    for key in per_seed[0]["outcomes"]:
+        out["outcomes"][key] = int(sum(s["outcomes"][key] for s in per_seed))
+    for key, value in per_seed[0].items():
+        if key == "outcomes" or isinstance(value, (dict, list, str)):
+            continue
+        values = [s[key] for s in per_seed]
+        defined = [v for v in values if v is not None]
+        out[f"{key}_mean"] = float(np.mean(defined)) if defined else None
+        out[f"{key}_defined_in"] = len(defined)
+    return out
+
+
+def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: str | None = None,
+             loco: str | None = None, seeds: int = 1, seconds: float | None = None, device: str | None = None,
+             seed: int = 0, progress: bool = True) -> dict:
+    """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
+
+    ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
+
+    Raises:
+        EvalError: unknown scene or controller, too many robots, missing checkpoint, or both/neither of ``policy``
+            and ``controller`` given (neither runs the straight target velocity).
+    """
+    from warpswarm.baselines import CONTROLLERS, ControllerDriver, make_controller
+    from warpswarm.rollout import PolicyDriver
+    from warpswarm.runs import CheckpointNotFoundError
+    from warpswarm.scenes import SceneError, find_scene, load_scene
+    from warpswarm.world import CONTROL_DT, SwarmWorld, WorldError
+
+    if policy is not None and controller is not None:
+        raise EvalError("give either a navigation policy or a controller, not both")
+    if controller is not None and controller not in CONTROLLERS:
+        raise EvalError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    if seeds < 1 or n < 1:
+        raise EvalError(f"need at least one seed and one robot, got seeds={seeds}, n={n}")
+    try:
+        scene = load_scene(find_scene(scene_name))
+    except (SceneError, FileNotFoundError) as e:
+        raise EvalError(str(e)) from e
+    if n > scene.max_robots:
+        raise EvalError(f"scene {scene.name!r} can spawn at most {scene.max_robots} robots, asked for {n}")
+    try:
+        from warpswarm.checkpoints import load_loco_policy, load_nav_policy
+
+        nav_policy = load_nav_policy(policy) if policy is not None else None
+        loco_policy = load_loco_policy(loco) if loco is not None else None
+    except (CheckpointNotFoundError, FileNotFoundError) as e:
+        raise EvalError(str(e)) from e
+    horizon = float(seconds) if seconds is not None else scene.horizon
+    if not horizon > 0:
+        raise EvalError(f"the horizon must be > 0 s, got {horizon}")
+    try:
+        world = SwarmWorld(scene, n_envs=seeds, robots_per_env=n, device=device, seed=seed)
+    except WorldError as e:
+        raise EvalError(str(e)) from e
+    method = f"policy:{policy}" if policy else f"controller:{controller or 'straight'}"
+    if policy is not None:
+        driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed)
+    else:
+        driver = ControllerDriver(world, make_controller(controller or "straight", world), loco=loco_policy,
+                                  seed=seed)
+    t0 = time.perf_counter()
+    record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress)
+    wall = time.perf_counter() - t0
+    per_seed, traces = [], []
+    for e in range(seeds):
+        sub = record.env_subset(e)
+        prox = proximity(sub)
+        summary = summarize(sub, prox)
+        summary["seed"] = [seed, e]
+        per_seed.append(summary)
+        t, share = progress_curve(sub)
+        traces.append({"t": t, "share": share, "min_robot": prox.min_robot_distance,
+                       "min_obstacle": prox.min_obstacle_distance, "event_frames": event_frames(sub)})
+    from warpswarm.bench import device_name
+
+    config = {"scene": scene.name, "robots": n, "method": method, "loco": loco, "seeds": seeds, "seed": seed,
+              "horizon_s": horizon, "device": str(world.device), "card": device_name(str(world.device)),
+              "date": time.strftime("%Y-%m-%d"), "wall_s": round(wall, 2),
+              "sim_frames_per_s": round(record.n_frames / wall, 1) if wall > 0 else None}
+    return {"config": config, "per_seed": per_seed, "aggregate": _aggregate(per_seed), "traces": traces}
+
+
+def write_json_atomic(obj: dict, path: str | Path) -> None:
+    """Write ``obj`` as JSON via a temporary file in the same folder and ``os.replace`` (no half-written file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def plot_evaluation(result: dict, path: str | Path) -> None:
+    """Completion curves and minimum robot/obstacle distance traces (one line per seed) with the safety lines.
+
+    Written to a temporary file and renamed, like the JSON.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = result["config"]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for e, tr in enumerate(result["traces"]):
+        label = f"seed {e}"
+        axes[0].plot(tr["t"], 100.0 * tr["share"], label=label)
+        axes[1].plot(tr["t"], tr["min_robot"], label=label)
+        axes[2].plot(tr["t"], tr["min_obstacle"], label=label)
+    axes[0].set_ylabel("robots completed [%]")
+    axes[0].set_ylim(-2, 102)
+    axes[0].set_title(f"{cfg['scene']}, {cfg['robots']} robots, {cfg['method']}", fontsize=9)
+    axes[1].axhline(ROBOT_SAFETY_DISTANCE, color="k", ls="--", lw=1, label=f"{ROBOT_SAFETY_DISTANCE} m")
+    axes[1].set_ylabel("min robot-robot distance [m]")
+    axes[1].set_title("nearest robot (centre to centre)", fontsize=9)
+    axes[2].axhline(OBSTACLE_SAFETY_DISTANCE, color="k", ls="--", lw=1, label=f"{OBSTACLE_SAFETY_DISTANCE} m")
+    axes[2].set_ylabel("min robot-obstacle distance [m]")
+    axes[2].set_title("nearest obstacle (centre to surface)", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point (``train/eval.py``); returns the exit status (2 on a bad request, nothing written)."""
+    parser = argparse.ArgumentParser(prog="python train/eval.py", allow_abbrev=False, description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scene", required=True, help="scene name (python -m warpswarm.scenes list) or .usda path")
+    parser.add_argument("--n", type=int, default=None, help="robots per episode (default: the scene's default)")
+    method = parser.add_mutually_exclusive_group()
+    method.add_argument("--policy", default=None, help="navigation checkpoint")
+    method.add_argument("--controller", default=None, help="baseline: straight, flocking or depth_bins")
+    parser.add_argument("--loco", default=None, help="locomotion checkpoint (default: robots hold the stance)")
+    parser.add_argument("--seeds", type=int, default=1, help="independent episodes (environments of one world)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the spawn sampler")
+    parser.add_argument("--seconds", type=float, default=None, help="horizon [s] (default: the scene's)")
+    parser.add_argument("--json", required=True, help="summary JSON output")
+    parser.add_argument("--plot", required=True, help="PNG output")
+    parser.add_argument("--device", default=None, help="Warp device (default: the GPU when there is one)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    import warp as wp
+
+    wp.config.quiet = True
+    n = args.n
+    if n is None:
+        try:
+            from warpswarm.scenes import SceneError, find_scene, load_scene
+
+            n = load_scene(find_scene(args.scene)).default_robots
+        except (SceneError, FileNotFoundError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    try:
+        result = evaluate(args.scene, n, policy=args.policy, controller=args.controller, loco=args.loco,
+                          seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
+                          progress=not args.no_progress)
+    except EvalError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    report = {k: result[k] for k in ("config", "per_seed", "aggregate")}
+    write_json_atomic(report, args.json)
+    plot_evaluation(result, args.plot)
+    agg = result["aggregate"]
+    rate = agg.get("success_rate_mean")
+    print(f"{result['config']['scene']} x{n} ({result['config']['method']}, {args.seeds} seed(s)): "
+          f"outcomes {agg['outcomes']}, success rate {'n/a' if rate is None else f'{rate:.3f}'}, "
+          f"min robot distance {_fmt(agg.get('min_robot_distance_m_mean'))} m, "
+          f"robot collisions {_fmt(agg.get('robot_collisions_mean'))}")
+    print(f"wrote {args.json} and {args.plot}")
+    return 0
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"

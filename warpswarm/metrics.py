@@ -1,0 +1,373 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Swarm navigation metrics computed from recorded trajectories (pure numpy, no simulator needed).
+
+An :class:`EpisodeRecord` holds what an evaluation rollout saw at every recorded frame; every metric is a function of
+it, so the metrics are testable on scripted trajectories. Definitions (all in the environment frame, xy plane):
+
+- **Success / turnover / timeout** (paper Fig. 3): a robot succeeds at the first frame it is inside its goal region;
+  it turns over at the first frame its roll or pitch exceeds :data:`TURNOVER_ANGLE` *before* it succeeded; it times
+  out when neither happened by the last frame. Robots are not reset after success: they stop being counted.
+- **Participation**: a robot takes part in the proximity metrics (distances, collisions, passes) from the start up to
+  the frame before it succeeds; a turned-over robot keeps taking part (it is still a physical obstacle). The mean
+  speed is taken over robots that have neither succeeded nor turned over.
+- **Distances**: robot–robot distance is centre to centre; robot–obstacle distance is from the robot centre to the
+  obstacle surface (negative inside). The paper's safety lines are :data:`ROBOT_SAFETY_DISTANCE` and
+  :data:`OBSTACLE_SAFETY_DISTANCE` on these quantities.
+- **Collisions**: robots are discs of radius ``robot_radius``; a robot–robot pair is in contact while the gap
+  ``|p_i - p_j| - 2 r < 0``, a robot–obstacle pair while ``distance - r < 0``. One event is counted per rising edge
+  of a pair's contact flag (a contact already present at the first frame counts once).
+- **Head-on passes**: an *encounter* of two participating robots of one environment is a maximal run of consecutive
+  frames with centre distance below :data:`PASS_RADIUS`. It is a *head-on pass* when, at its frame of closest
+  approach, both robots move faster than :data:`PASS_MIN_SPEED` with velocity directions within 180 ± 45 deg of each
+  other (``cos(angle) < -cos(45 deg)``), and the closest approach is not the encounter's last recorded frame (they
+  have started to separate). The pass is *to the right* (right-hand traffic) when each robot has the other on its
+  left at closest approach: ``cross(v_i, p_j - p_i) > 0`` and ``cross(v_j, p_i - p_j) > 0``; *to the left* when
+  both crosses are negative; otherwise *mixed*. ``right_pass_share = right / passes``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TURNOVER_ANGLE = 0.5
+"""Roll or pitch beyond this [rad] is a turnover (the paper's definition; same as :mod:`warpswarm.world`)."""
+
+ROBOT_RADIUS = 0.3
+"""Disc radius [m] of a robot for the collision metrics."""
+
+ROBOT_SAFETY_DISTANCE = 1.0
+"""Safety line [m] on the centre-to-centre robot distance (paper Fig. 5)."""
+
+OBSTACLE_SAFETY_DISTANCE = 0.4
+"""Safety line [m] on the robot-centre-to-obstacle-surface distance (paper Fig. 5)."""
+
+PASS_RADIUS = 2.0
+"""Two robots closer than this [m] are in an encounter (head-on pass candidate)."""
+
+PASS_MIN_SPEED = 0.1
+"""Both robots must move faster than this [m/s] at closest approach for a head-on pass."""
+
+PASS_OPPOSING_COS = -math.cos(math.radians(45.0))
+"""Velocity directions count as opposing when the cosine of their angle is below this (180 ± 45 deg)."""
+
+OUTCOMES = ("success", "timeout", "turnover")
+
+
+@dataclass
+class EpisodeRecord:
+    """Per-frame trajectories of one evaluation episode (T frames, n robots).
+
+    Attributes:
+        t: [T] time since the episode start [s].
+        pos: [T, n, 2] base positions in the environment frame [m].
+        rpy: [T, n, 3] roll, pitch, yaw [rad].
+        vel: [T, n, 2] world-frame horizontal base velocity [m/s].
+        in_goal: [T, n] bool, the robot is inside its goal region.
+        robot_env: [n] environment of each robot.
+        cylinders: per environment, [C, 3] vertical cylinders (cx, cy, r) [m].
+        boxes: per environment, [B, 5] boxes (cx, cy, yaw, half_x, half_y) [m, rad].
+        robot_radius: disc radius of a robot [m].
+        horizon: episode length [s] (timeouts are decided at the last frame; informational).
+    """
+
+    t: np.ndarray
+    pos: np.ndarray
+    rpy: np.ndarray
+    vel: np.ndarray
+    in_goal: np.ndarray
+    robot_env: np.ndarray
+    cylinders: list = field(default_factory=list)
+    boxes: list = field(default_factory=list)
+    robot_radius: float = ROBOT_RADIUS
+    horizon: float | None = None
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, dtype=np.float64)
+        self.pos = np.asarray(self.pos, dtype=np.float64)
+        self.rpy = np.asarray(self.rpy, dtype=np.float64)
+        self.vel = np.asarray(self.vel, dtype=np.float64)
+        self.in_goal = np.asarray(self.in_goal, dtype=bool)
+        self.robot_env = np.asarray(self.robot_env, dtype=np.int64)
+        n_envs = int(self.robot_env.max()) + 1 if self.robot_env.size else 0
+        self.cylinders = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in self.cylinders] or \
+            [np.zeros((0, 3))] * n_envs
+        self.boxes = [np.asarray(b, dtype=np.float64).reshape(-1, 5) for b in self.boxes] or \
+            [np.zeros((0, 5))] * n_envs
+        T, n = self.in_goal.shape
+        for name, shape in (("t", (T,)), ("pos", (T, n, 2)), ("rpy", (T, n, 3)), ("vel", (T, n, 2)),
+                            ("robot_env", (n,))):
+            if getattr(self, name).shape != shape:
+                raise ValueError(f"EpisodeRecord.{name} has shape {getattr(self, name).shape}, expected {shape}")
+        if len(self.cylinders) < n_envs or len(self.boxes) < n_envs:
+            raise ValueError(f"need obstacles for {n_envs} environments, got {len(self.cylinders)} cylinder and "
+                             f"{len(self.boxes)} box lists")
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def n_robots(self) -> int:
+        return int(self.in_goal.shape[1])
+
+    def env_subset(self, env: int) -> EpisodeRecord:
+        """The record of one environment's robots (that environment renumbered 0)."""
+        sel = np.flatnonzero(self.robot_env == env)
+        return EpisodeRecord(t=self.t, pos=self.pos[:, sel], rpy=self.rpy[:, sel], vel=self.vel[:, sel],
+                             in_goal=self.in_goal[:, sel], robot_env=np.zeros(sel.size, dtype=np.int64),
+                             cylinders=[self.cylinders[env]], boxes=[self.boxes[env]],
+                             robot_radius=self.robot_radius, horizon=self.horizon)
+
+
+# ---------------------------------------------------------------------------------------------------- geometry
+def obstacle_distance(xy: np.ndarray, cylinders: np.ndarray, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance from points to vertical cylinders and yawed boxes in the xy plane, with its gradient.
+
+    Args:
+        xy: [m, 2] points [m].
+        cylinders: [C, 3] (cx, cy, r) [m].
+        boxes: [B, 5] (cx, cy, yaw, half_x, half_y) [m, rad].
+
+    Returns:
+        (distance [m, C + B] (negative inside), outward unit gradient [m, C + B, 2]); cylinders first.
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    cyl = np.asarray(cylinders, dtype=np.float64).reshape(-1, 3)
+    box = np.asarray(boxes, dtype=np.float64).reshape(-1, 5)
+    d_c = xy[:, None, :] - cyl[None, :, :2]
+    r_c = np.linalg.norm(d_c, axis=-1)
+    dist_c = r_c - cyl[None, :, 2]
+    grad_c = np.where(r_c[..., None] > 1e-9, d_c / np.maximum(r_c, 1e-9)[..., None], np.array([1.0, 0.0]))
+
+    cos, sin = np.cos(box[:, 2]), np.sin(box[:, 2])
+    rel = xy[:, None, :] - box[None, :, :2]
+    local = np.stack([cos * rel[..., 0] + sin * rel[..., 1], -sin * rel[..., 0] + cos * rel[..., 1]], axis=-1)
+    q = np.abs(local) - box[None, :, 3:5]
+    outside = np.maximum(q, 0.0)
+    out_len = np.linalg.norm(outside, axis=-1)
+    inside = np.minimum(np.max(q, axis=-1), 0.0)
+    dist_b = out_len + inside
+    sign = np.where(local >= 0.0, 1.0, -1.0)
+    g_out = outside / np.maximum(out_len, 1e-12)[..., None]
+    axis = np.argmax(q, axis=-1)
+    g_in = np.stack([axis == 0, axis == 1], axis=-1).astype(np.float64)
+    g_local = np.where((out_len > 0.0)[..., None], g_out, g_in) * sign
+    grad_b = np.stack([cos * g_local[..., 0] - sin * g_local[..., 1], sin * g_local[..., 0] + cos * g_local[..., 1]],
+                      axis=-1)
+    return np.concatenate([dist_c, dist_b], axis=1), np.concatenate([grad_c, grad_b], axis=1)
+
+
+# ---------------------------------------------------------------------------------------------------- outcomes
+def _first_true(mask: np.ndarray) -> np.ndarray:
+    """[n] first frame index where ``mask[:, i]`` holds, ``T`` (never) otherwise."""
+    T = mask.shape[0]
+    return np.where(mask.any(axis=0), np.argmax(mask, axis=0), T)
+
+
+def event_frames(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
+    """Frame of success and of turnover per robot (``T`` where it never happened).
+
+    Returns:
+        (success_frame [n], turnover_frame [n]); a robot turned over before its first in-goal frame has
+        ``success_frame = T``, a robot that succeeded first has ``turnover_frame = T``.
+    """
+    T = record.n_frames
+    tilted = (np.abs(record.rpy[..., 0]) > TURNOVER_ANGLE) | (np.abs(record.rpy[..., 1]) > TURNOVER_ANGLE)
+    goal = _first_true(record.in_goal)
+    over = _first_true(tilted)
+    success = np.where(goal < over, goal, T)
+    turnover = np.where(over <= goal, over, T)
+    turnover = np.where(success < T, T, turnover)
+    return success, turnover
+
+
+def outcomes(record: EpisodeRecord) -> np.ndarray:
+    """[n] final outcome per robot: ``"success"``, ``"turnover"`` or ``"timeout"`` (see module doc)."""
+    success, turnover = event_frames(record)
+    T = record.n_frames
+    return np.where(success < T, "success", np.where(turnover < T, "turnover", "timeout"))
+
+
+def outcome_counts(record: EpisodeRecord) -> dict[str, int]:
+    """Number of robots per outcome."""
+    out = outcomes(record)
+    return {k: int(np.sum(out == k)) for k in OUTCOMES}
+
+
+def progress_curve(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
+    """Task progress rate over time: (t [T], share [T] of all robots that have succeeded by each frame)."""
+    success, _ = event_frames(record)
+    frames = np.arange(record.n_frames)
+    share = (success[None, :] <= frames[:, None]).mean(axis=1) if record.n_robots else np.zeros(record.n_frames)
+    return record.t, share
+
+
+def time_to_fraction(record: EpisodeRecord, fraction: float) -> float | None:
+    """Time [s] at which at least ``fraction`` of the robots have succeeded, ``None`` if never."""
+    t, share = progress_curve(record)
+    hit = np.flatnonzero(share >= fraction - 1e-12)
+    return float(t[hit[0]]) if hit.size else None
+
+
+def participating(record: EpisodeRecord) -> np.ndarray:
+    """[T, n] bool: the robot takes part in the proximity metrics (it has not succeeded yet)."""
+    success, _ = event_frames(record)
+    return np.arange(record.n_frames)[:, None] < success[None, :]
+
+
+def mean_speed(record: EpisodeRecord) -> float | None:
+    """Realised mean horizontal speed [m/s] over (frame, robot) samples of robots not finished (neither
+    succeeded nor turned over); ``None`` when there is none."""
+    success, turnover = event_frames(record)
+    active = np.arange(record.n_frames)[:, None] < np.minimum(success, turnover)[None, :]
+    if not active.any():
+        return None
+    return float(np.linalg.norm(record.vel, axis=-1)[active].mean())
+
+
+# ---------------------------------------------------------------------------------------------------- proximity
+@dataclass
+class ProximityStats:
+    """Result of :func:`proximity` (see the module doc for the definitions).
+
+    Attributes:
+        min_robot_distance: [T] per frame, the smallest centre-to-centre distance of two participating robots of one
+            environment [m] (NaN when no environment has two).
+        min_obstacle_distance: [T] per frame, the smallest robot-centre-to-obstacle-surface distance of a
+            participating robot [m] (NaN when none or no obstacle).
+        robot_collisions: robot–robot contact events.
+        obstacle_collisions: robot–obstacle contact events.
+        passes: head-on passes.
+        right_passes: head-on passes resolved to the right.
+        left_passes: head-on passes resolved to the left.
+    """
+
+    min_robot_distance: np.ndarray
+    min_obstacle_distance: np.ndarray
+    robot_collisions: int
+    obstacle_collisions: int
+    passes: int
+    right_passes: int
+    left_passes: int
+
+    @property
+    def right_pass_share(self) -> float | None:
+        return self.right_passes / self.passes if self.passes else None
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def proximity(record: EpisodeRecord) -> ProximityStats:
+    """Distances, collision events and head-on passes in one scan over the frames (O(T n^2) time, O(n^2) memory)."""
+    T, n = record.n_frames, record.n_robots
+    r = record.robot_radius
+    part = participating(record)
+    same_env = record.robot_env[:, None] == record.robot_env[None, :]
+    upper = np.triu(np.ones((n, n), dtype=bool), k=1) & same_env
+    n_obs = [len(c) + len(b) for c, b in zip(record.cylinders, record.boxes, strict=False)]
+    max_obs = max(n_obs, default=0)
+
+    min_rr = np.full(T, np.nan)
+    min_ro = np.full(T, np.nan)
+    rr_prev = np.zeros((n, n), dtype=bool)
+    ro_prev = np.zeros((n, max_obs), dtype=bool)
+    rr_events = ro_events = 0
+    # open encounters: per pair the closest distance so far and the state at that frame
+    open_ = np.zeros((n, n), dtype=bool)
+    best_d = np.full((n, n), np.inf)
+    best_frame = np.zeros((n, n), dtype=np.int64)
+    passes = right = left = 0
+
+    def close(pairs: np.ndarray, last_frame: int) -> None:
+        nonlocal passes, right, left
+        i, j = np.nonzero(pairs)
+        f = best_frame[i, j]
+        keep = f < last_frame  # closest approach strictly before the encounter's last frame: they separated
+        i, j, f = i[keep], j[keep], f[keep]
+        vi, vj = record.vel[f, i], record.vel[f, j]
+        si, sj = np.linalg.norm(vi, axis=-1), np.linalg.norm(vj, axis=-1)
+        cos = np.sum(vi * vj, axis=-1) / np.maximum(si * sj, 1e-12)
+        head_on = (si > PASS_MIN_SPEED) & (sj > PASS_MIN_SPEED) & (cos < PASS_OPPOSING_COS)
+        d = record.pos[f, j] - record.pos[f, i]
+        ci, cj = _cross(vi, d), _cross(vj, -d)
+        passes += int(head_on.sum())
+        right += int((head_on & (ci > 0) & (cj > 0)).sum())
+        left += int((head_on & (ci < 0) & (cj < 0)).sum())
+
+    for k in range(T):
+        p = record.pos[k]
+        both = upper & part[k][:, None] & part[k][None, :]
+        dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+        if both.any():
+            min_rr[k] = dist[both].min()
+        contact = both & (dist < 2.0 * r)
+        rr_events += int((contact & ~rr_prev).sum())
+        rr_prev = contact
+
+        near = both & (dist < PASS_RADIUS)
+        ended = open_ & ~near
+        if ended.any():
+            close(ended, k - 1)
+        starts = near & ~open_
+        best_d[starts] = np.inf
+        closer = near & (dist < best_d)
+        best_d[closer] = dist[closer]
+        best_frame[closer] = k
+        open_ = near
+
+        if max_obs:
+            ro_dist = np.full((n, max_obs), np.inf)
+            for e, (cyl, box) in enumerate(zip(record.cylinders, record.boxes, strict=False)):
+                sel = np.flatnonzero(record.robot_env == e)
+                if sel.size and n_obs[e]:
+                    ro_dist[sel, :n_obs[e]] = obstacle_distance(p[sel], cyl, box)[0]
+            ro_dist[~part[k]] = np.inf
+            if np.isfinite(ro_dist).any():
+                min_ro[k] = ro_dist.min()
+            contact_o = ro_dist < r
+            ro_events += int((contact_o & ~ro_prev).sum())
+            ro_prev = contact_o
+    if open_.any():
+        close(open_, T - 1)
+    return ProximityStats(min_robot_distance=min_rr, min_obstacle_distance=min_ro, robot_collisions=rr_events,
+                          obstacle_collisions=ro_events, passes=passes, right_passes=right, left_passes=left)
+
+
+# ---------------------------------------------------------------------------------------------------- summary
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def summarize(record: EpisodeRecord, proximity_stats: ProximityStats | None = None) -> dict:
+    """Every metric of one episode as a JSON-serialisable dict (``None`` for undefined values, never NaN)."""
+    prox = proximity_stats if proximity_stats is not None else proximity(record)
+    counts = outcome_counts(record)
+    n = record.n_robots
+    rr, ro = prox.min_robot_distance, prox.min_obstacle_distance
+    return {
+        "robots": n,
+        "frames": record.n_frames,
+        "duration_s": float(record.t[-1]) if record.n_frames else 0.0,
+        "horizon_s": record.horizon,
+        "outcomes": counts,
+        "success_rate": counts["success"] / n if n else None,
+        "time_to_50_s": time_to_fraction(record, 0.5),
+        "time_to_75_s": time_to_fraction(record, 0.75),
+        "time_to_100_s": time_to_fraction(record, 1.0),
+        "robot_collisions": prox.robot_collisions,
+        "obstacle_collisions": prox.obstacle_collisions,
+        "min_robot_distance_m": _finite_or_none(np.nanmin(rr)) if np.isfinite(rr).any() else None,
+        "min_obstacle_distance_m": _finite_or_none(np.nanmin(ro)) if np.isfinite(ro).any() else None,
+        "frames_below_robot_safety": int(np.sum(rr < ROBOT_SAFETY_DISTANCE)),
+        "frames_below_obstacle_safety": int(np.sum(ro < OBSTACLE_SAFETY_DISTANCE)),
+        "mean_speed_mps": mean_speed(record),
+        "head_on_passes": prox.passes,
+        "right_passes": prox.right_passes,
+        "left_passes": prox.left_passes,
+        "right_pass_share": prox.right_pass_share,
+    }
