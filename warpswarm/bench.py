@@ -75,8 +75,8 @@ def bench_sim(n: int, envs: int, device: str, seconds: float, backend: str = "au
         "card": device_name(str(world.device)),
         "backend": world.backend,
         "layout": world.layout_kind,
-        "solver": (solver or ("newton" if world.backend == "mujoco_cpu" else "cg")) if world.backend.startswith("mujoco")
-        else world.backend,
+        "solver": ((solver or ("newton" if world.backend == "mujoco_cpu" else "cg"))
+                   if world.backend.startswith("mujoco") else world.backend),
         "robots": robots,
         "envs": envs,
         "robots_per_env": n,
