@@ -14,9 +14,7 @@ from torch import nn
 
 from warpswarm import runs as R
 from warpswarm.config import (
-    LocoLossWeights,
     LocoTrainConfig,
-    NavLossWeights,
     NavTrainConfig,
     SimConfig,
     config_from_dict,
@@ -25,6 +23,7 @@ from warpswarm.config import (
     parse_config,
 )
 from warpswarm.gait import TrotGait
+from warpswarm.losses import LocoLossConfig, NavLossConfig
 
 # ---------------------------------------------------------------------------------------------------------------
 # Bit-for-bit resume
@@ -268,8 +267,10 @@ def test_defaults_match_supplementary_table_1():
     assert nav.frames_per_policy_step == 4 and nav.episode_timeout == 20.0 and nav.robots == 384
     assert (loco.envs, loco.robots_per_env, loco.opt_steps, loco.sim_steps_per_opt_step) == (1, 96, 5000, 20)
     assert (loco.lr, loco.lr_min, loco.gait_freq_range, loco.swing_ratio) == (1e-3, 1e-4, (1.7, 2.5), 0.5)
-    assert config_to_dict(NavLossWeights()) == dict(v=1, obs=2, c=2, spd=0.01, acc=0.01, dir=1, tgt=0.5, t=0.2)
-    assert config_to_dict(LocoLossWeights()) == dict(v=5, R=2, omega=1, h=1e2, g=1, q=4, tau=1e-3, s=1e2)
+    assert NavLossConfig().weights() == dict(velocity=1, obstacle=2, collision=2, speed=0.01, acceleration=0.01,
+                                             direction=1, target_direction=0.5, time=0.2)
+    assert LocoLossConfig().weights() == dict(velocity=5, orientation=2, angular_velocity=1, height=1e2, gravity=1,
+                                              action=4, torque=1e-3, swing=1e2)
     sim = SimConfig()
     assert sim.control_hz == 60.0 and sim.dt == pytest.approx(1 / 240)
 
@@ -277,11 +278,11 @@ def test_defaults_match_supplementary_table_1():
 def test_parse_config_flags():
     cfg = parse_config(NavTrainConfig, [
         "--robots-per-env", "8", "--sim.substeps", "2", "--max-speed-range", "0.6", "1.2", "--no-freeze-loco",
-        "--loss.obs", "3", "--sim.solver", "mujoco_cpu", "--loco-checkpoint", "runs/loco/checkpoints/latest.pt",
+        "--loss.obstacle", "3", "--sim.solver", "mujoco_cpu", "--loco-checkpoint", "runs/loco/checkpoints/latest.pt",
         "--no-camera.noise.enabled",
     ])
     assert cfg.robots_per_env == 8 and cfg.sim.substeps == 2 and cfg.max_speed_range == (0.6, 1.2)
-    assert cfg.freeze_loco is False and cfg.loss.obs == 3.0 and cfg.sim.solver == "mujoco_cpu"
+    assert cfg.freeze_loco is False and cfg.loss.obstacle == 3.0 and cfg.sim.solver == "mujoco_cpu"
     assert cfg.loco_checkpoint.endswith("latest.pt") and cfg.camera.noise.enabled is False
     assert parse_config(NavTrainConfig, ["--loco-checkpoint", "none"]).loco_checkpoint is None
     assert parse_config(NavTrainConfig, []) == NavTrainConfig()
@@ -307,7 +308,7 @@ def test_config_dict_round_trip_through_json(cls):
     assert config_from_dict(cls, json.loads(json.dumps(d))) == base
     if cls is NavTrainConfig:
         custom = dataclasses.replace(base, betas=(0.4, 0.9), loco_checkpoint="x.pt",
-                                     loss=NavLossWeights(obs=3.0), sim=SimConfig(substeps=2, solver="mujoco_cpu"))
+                                     loss=NavLossConfig(obstacle=3.0), sim=SimConfig(substeps=2, solver="mujoco_cpu"))
         again = config_from_dict(cls, json.loads(json.dumps(config_to_dict(custom))))
         assert again == custom and isinstance(again.betas, tuple) and isinstance(again.sim, SimConfig)
 
@@ -322,7 +323,7 @@ def test_config_from_dict_is_strict():
     assert config_from_dict(NavTrainConfig, {"lr": 1}).lr == 1.0  # ints are valid floats
 
 
-@pytest.mark.parametrize("cls", [SimConfig, NavLossWeights, LocoLossWeights, NavTrainConfig, LocoTrainConfig])
+@pytest.mark.parametrize("cls", [SimConfig, NavLossConfig, LocoLossConfig, NavTrainConfig, LocoTrainConfig])
 def test_every_field_is_documented_with_a_unit(cls):
     docs = field_docs(cls)
     hints = typing.get_type_hints(cls)
@@ -339,7 +340,7 @@ def test_frozen_and_validated():
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.lr = 1.0
     with pytest.raises(ValueError, match="alpha|>= 0"):
-        NavLossWeights(v=-1.0)
+        NavLossConfig(velocity=-1.0)
     with pytest.raises(ValueError, match="swing_ratio"):
         LocoTrainConfig(swing_ratio=1.0)
     assert os.fspath(R.RunDir("x").latest_path).endswith("checkpoints/latest.pt")

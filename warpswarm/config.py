@@ -33,11 +33,10 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
 from warpswarm.camera import CameraConfig
+from warpswarm.losses import LocoLossConfig, NavLossConfig
 
 __all__ = [
     "SimConfig",
-    "NavLossWeights",
-    "LocoLossWeights",
     "NavTrainConfig",
     "LocoTrainConfig",
     "add_dataclass_args",
@@ -106,56 +105,6 @@ class SimConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
-class NavLossWeights:
-    """Navigation loss coefficients (Supp. Section 2.9); a zero weight disables the term."""
-
-    v: float = 1.0
-    """alpha_v: velocity tracking ||v_tgt - v_p||^2 [1/(m/s)^2]."""
-    obs: float = 2.0
-    """alpha_obs: clearance v_obs * relu(1 - d_obs)^2 [-]."""
-    c: float = 2.0
-    """alpha_c: collision v_obs * softplus(-32 d_obs) [-]."""
-    spd: float = 0.01
-    """alpha_spd: planned speed sum ||v_p||^2 [1/(m/s)^2]."""
-    acc: float = 0.01
-    """alpha_acc: planned acceleration sum ||a||^2 [1/(m/s^2)^2]."""
-    dir: float = 1.0
-    """alpha_dir: 1 - cos(forward, v_p) [-]."""
-    tgt: float = 0.5
-    """alpha_tgt: 1 - cos(forward, v_tgt) [-]."""
-    t: float = 0.2
-    """alpha_t: time term -log(||v_p|| + 1e-2) [-]."""
-
-    def __post_init__(self) -> None:
-        _check_nonnegative(self)
-
-
-@dataclass(frozen=True, kw_only=True)
-class LocoLossWeights:
-    """Locomotion loss coefficients (Supp. Section 3.9); a zero weight disables the term."""
-
-    v: float = 5.0
-    """alpha_v: velocity tracking ||v - v_ref||^2 [1/(m/s)^2]."""
-    R: float = 2.0
-    """alpha_R: orientation 1 - cos(theta_R) [-]."""
-    omega: float = 1.0
-    """alpha_omega: angular velocity ||omega - omega_ref||^2 [1/(rad/s)^2]."""
-    h: float = 1e2
-    """alpha_h: body height ||h - h_ref||^2 [1/m^2]."""
-    g: float = 1.0
-    """alpha_g: horizontal gravity projection ||g_proj||^2 [-] (unit gravity direction)."""
-    q: float = 4.0
-    """alpha_q: action ||q_ref||^2, joint-target offsets from stance [1/rad^2]."""
-    tau: float = 1e-3
-    """alpha_tau: torque ||tau||^2 [1/(N m)^2]."""
-    s: float = 1e2
-    """alpha_s: swing foot ||p_leg - p_leg_ref||^2 [1/m^2]."""
-
-    def __post_init__(self) -> None:
-        _check_nonnegative(self)
-
-
-@dataclass(frozen=True, kw_only=True)
 class NavTrainConfig:
     """Navigation policy training (Supp. Table 1, navigation column)."""
 
@@ -199,7 +148,7 @@ class NavTrainConfig:
     """Locomotion checkpoint to load (``none`` = freshly initialised, only sensible with --no-freeze-loco)."""
     checkpoint_every: int = 50
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
-    loss: NavLossWeights = field(default_factory=NavLossWeights)
+    loss: NavLossConfig = field(default_factory=NavLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Forward simulation."""
@@ -269,8 +218,6 @@ class LocoTrainConfig:
     """Fraction of a gait cycle each foot spends in swing [-]."""
     swing_apex_height: float = 0.08
     """Swing foot apex above the mean of lift-off and landing heights [m]."""
-    base_height_ref: float = 0.295
-    """Reference body height h_ref (settled stance base height of go2.xml) [m]."""
     fall_roll: float = 0.5
     """A robot whose |roll| exceeds this has fallen and is reset [rad]."""
     fall_pitch: float = 0.5
@@ -279,7 +226,7 @@ class LocoTrainConfig:
     """A robot whose base is lower than this (about half the 0.295 m stance) has fallen and is reset [m]."""
     checkpoint_every: int = 250
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
-    loss: LocoLossWeights = field(default_factory=LocoLossWeights)
+    loss: LocoLossConfig = field(default_factory=LocoLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Forward simulation."""
@@ -287,7 +234,7 @@ class LocoTrainConfig:
     def __post_init__(self) -> None:
         _check_positive(self, "envs", "robots_per_env", "opt_steps", "sim_steps_per_opt_step", "episode_timeout",
                         "lr", "lr_min", "max_yaw_rate", "max_heading_offset", "swing_apex_height",
-                        "base_height_ref", "fall_roll", "fall_pitch", "fall_min_height", "checkpoint_every")
+                        "fall_roll", "fall_pitch", "fall_min_height", "checkpoint_every")
         _check_range("max_speed_range", self.max_speed_range, low=0.0)
         _check_range("gait_freq_range", self.gait_freq_range, low=1e-6)
         if not 0.0 < self.swing_ratio < 1.0:

@@ -34,16 +34,11 @@ COMMAND_PERIOD = (2.0, 6.0)
 
 
 def loss_config(cfg: LocoTrainConfig):
-    """The bridge's :class:`warpswarm.losses.LocoLossConfig` from the training config's loss weights.
+    """The surrogate's loss configuration: the training config's, with the bridge's own swing term switched off
+    (warpswarm evaluates the swing-leg loss on the *commanded* feet, :func:`swing_loss`)."""
+    import dataclasses
 
-    The bridge's own swing term is switched off: warpswarm evaluates the swing-leg loss on the *commanded* feet
-    (:func:`commanded_feet`) instead of the simulated ones, see :func:`swing_loss`.
-    """
-    from warpswarm.losses import LocoLossConfig
-
-    w = cfg.loss
-    return LocoLossConfig(velocity=w.v, orientation=w.R, angular_velocity=w.omega, height=w.h, gravity=w.g,
-                          action=w.q, torque=w.tau, swing=0.0, body_height=cfg.base_height_ref - 0.022)
+    return dataclasses.replace(cfg.loss, swing=0.0)
 
 
 HIP_ORIGINS = ((0.1934, 0.0465), (0.1934, -0.0465), (-0.1934, 0.0465), (-0.1934, -0.0465))
@@ -149,7 +144,7 @@ class LocoTrainer:
                              if self.device.type == "cpu" else None)
         self.loss_cfg = loss_config(cfg)
         self.registry = locomotion_loss_registry(self.loss_cfg)
-        self.swing_weight = cfg.loss.s
+        self.swing_weight = cfg.loss.swing
         self.surrogate = LocomotionSurrogate(num_robots=n, num_steps=cfg.sim_steps_per_opt_step, dt=CONTROL_DT,
                                              loss=self.loss_cfg, device=self.device,
                                              use_graph=self.device.type == "cuda")

@@ -33,45 +33,49 @@ __all__ = [
 ]
 
 
+def _check_weights(obj: Any) -> None:
+    for name, value in vars(obj).items():
+        if isinstance(value, float) and value < 0.0:
+            raise ValueError(f"{type(obj).__name__}.{name} must be >= 0, got {value}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class NavLossConfig:
-    """Navigation loss weights (paper, Supplementary Section 2) and term options.
-
-    Attributes:
-        velocity: alpha_v, weight of the velocity loss [-].
-        obstacle: alpha_obs, weight of the obstacle-avoidance loss v_obs (margin - d)_+^2 [-].
-        collision: alpha_c, weight of the collision loss stopgrad(v_obs) softplus(-sharpness d) [-].
-        speed: alpha_spd, weight of ||v_p||^2 [-].
-        acceleration: alpha_acc, weight of ||dv_p/dt||^2 [-].
-        direction: alpha_dir, weight of 1 - cos(f, v_p) [-].
-        target_direction: alpha_tgt, weight of 1 - cos(f, v_tgt) [-].
-        time: alpha_t, weight of -log(||v_p|| + time_eps) [-].
-        velocity_form: "squared" is the paper's ||v_tgt - v_p||^2 on the planned velocity;
-            "moving_average_smooth_l1" is the predecessor's smooth-L1 between the moving average of the surrogate
-            velocity and v_tgt.
-        velocity_window: moving-average window for "moving_average_smooth_l1" [surrogate steps].
-        obstacle_margin: clearance below which the obstacle loss acts [m].
-        collision_sharpness: slope of the collision softplus [1/m].
-        time_eps: offset inside the time loss's log [m/s].
-        cosine_eps: norm softening in the cosine terms [m/s].
-    """
+    """Navigation loss coefficients (paper, Supplementary Section 2) and term options; a zero weight disables the
+    term (it is then never evaluated)."""
 
     velocity: float = 1.0
+    """alpha_v: velocity loss ||v_tgt - v_p||^2 [1/(m/s)^2]."""
     obstacle: float = 2.0
+    """alpha_obs: obstacle-avoidance loss v_obs (margin - d)_+^2 [s/m^3]."""
     collision: float = 2.0
+    """alpha_c: collision loss stopgrad(v_obs) softplus(-sharpness d) [s/m]."""
     speed: float = 0.01
+    """alpha_spd: speed loss ||v_p||^2 [1/(m/s)^2]."""
     acceleration: float = 0.01
+    """alpha_acc: acceleration loss ||dv_p/dt||^2 [1/(m/s^2)^2]."""
     direction: float = 1.0
+    """alpha_dir: direction loss 1 - cos(f, v_p) [-]."""
     target_direction: float = 0.5
+    """alpha_tgt: target-direction loss 1 - cos(f, v_tgt) [-]."""
     time: float = 0.2
+    """alpha_t: time loss -log(||v_p|| + time_eps) [-]."""
     velocity_form: Literal["squared", "moving_average_smooth_l1"] = "squared"
+    """"squared": the paper's ||v_tgt - v_p||^2 on the planned velocity; "moving_average_smooth_l1": the
+    predecessor's smooth-L1 between the moving average of the surrogate velocity and v_tgt."""
     velocity_window: int = 30
+    """Moving-average window for "moving_average_smooth_l1" [surrogate steps]."""
     obstacle_margin: float = 1.0
+    """Clearance below which the obstacle loss acts [m]."""
     collision_sharpness: float = 32.0
+    """Slope of the collision softplus [1/m]."""
     time_eps: float = 1.0e-2
+    """Offset inside the time loss's log [m/s]."""
     cosine_eps: float = 1.0e-3
+    """Norm softening in the cosine terms [m/s]."""
 
     def __post_init__(self) -> None:
+        _check_weights(self)
         if self.velocity_form not in ("squared", "moving_average_smooth_l1"):
             raise ValueError(f"unknown velocity_form {self.velocity_form!r}")
         if self.velocity_window < 1:
@@ -84,30 +88,30 @@ class NavLossConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class LocoLossConfig:
-    """Locomotion loss weights (paper, Supplementary Section 3) and term options.
-
-    Attributes:
-        velocity: alpha_v, weight of ||v - v_ref||^2 [-].
-        orientation: alpha_R, weight of 1 - cos(theta_R) [-].
-        angular_velocity: alpha_omega, weight of ||w - w_ref||^2 [-].
-        height: alpha_h, weight of (h - h_ref)^2 [-].
-        gravity: alpha_g, weight of the horizontal gravity projection ||g_xy||^2 [-].
-        action: alpha_q, weight of ||q_target - q_stance||^2 [-].
-        torque: alpha_tau, weight of ||tau||^2 [-].
-        swing: alpha_s, weight of the swing-foot tracking loss [-].
-        body_height: h_ref, stance height of the base above the foot-sphere centres: the settled stance base
-            height 0.295 m minus the foot radius 0.022 m (go2.xml) [m].
-    """
+    """Locomotion loss coefficients (paper, Supplementary Section 3); a zero weight disables the term."""
 
     velocity: float = 5.0
+    """alpha_v: velocity tracking ||v - v_ref||^2 [1/(m/s)^2]."""
     orientation: float = 2.0
+    """alpha_R: orientation 1 - cos(theta_R) [-]."""
     angular_velocity: float = 1.0
+    """alpha_omega: angular velocity ||w - w_ref||^2 [1/(rad/s)^2]."""
     height: float = 1.0e2
+    """alpha_h: body height (h - h_ref)^2 [1/m^2]."""
     gravity: float = 1.0
+    """alpha_g: horizontal gravity projection ||g_xy||^2 (unit gravity direction) [-]."""
     action: float = 4.0
+    """alpha_q: action ||q_target - q_stance||^2 [1/rad^2]."""
     torque: float = 1.0e-3
+    """alpha_tau: torque ||tau||^2 [1/(N m)^2]."""
     swing: float = 1.0e2
+    """alpha_s: swing-foot tracking ||p_leg - p_leg_ref||^2 [1/m^2]."""
     body_height: float = 0.273
+    """h_ref: stance height of the base above the foot-sphere centres, the settled stance base height 0.295 m
+    minus the foot radius 0.022 m (go2.xml) [m]."""
+
+    def __post_init__(self) -> None:
+        _check_weights(self)
 
     def weights(self) -> dict[str, float]:
         """Weight per term, in :data:`LOCO_LOSS_TERMS` order."""

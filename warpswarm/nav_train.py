@@ -46,14 +46,6 @@ def scene_obstacles_xy(scene) -> tuple[np.ndarray, np.ndarray]:
     return cyl, np.asarray(boxes).reshape(-1, 5)
 
 
-def loss_config(cfg: NavTrainConfig):
-    from warpswarm.losses import NavLossConfig
-
-    w = cfg.loss
-    return NavLossConfig(velocity=w.v, obstacle=w.obs, collision=w.c, speed=w.spd, acceleration=w.acc,
-                         direction=w.dir, target_direction=w.tgt, time=w.t)
-
-
 class NavTrainer:
     """Trains :class:`warpswarm.policies.NavPolicy` in shared multi-robot scenes.
 
@@ -104,11 +96,11 @@ class NavTrainer:
         self.surrogate = NavigationSurrogate(num_robots=n, num_control_steps=self.control_steps,
                                              decimation=NAV_EVERY, dt=CONTROL_DT,
                                              robots_per_env=cfg.robots_per_env, grad_decay=cfg.grad_decay,
-                                             loss=loss_config(cfg), device=self.device,
+                                             loss=cfg.loss, device=self.device,
                                              use_graph=self.device.type == "cuda")
         obstacles = [scene_obstacles_xy(s) for s in scenes]
         self.surrogate.set_obstacles(cylinders=[o[0] for o in obstacles], boxes=[o[1] for o in obstacles])
-        self.registry = navigation_loss_registry(loss_config(cfg))
+        self.registry = navigation_loss_registry(cfg.loss)
         self.delay = torch.zeros(n, dtype=torch.int32, device=self.device)
         self.alpha = torch.zeros(n, device=self.device)
         self._sample_response = sample_point_mass_response
