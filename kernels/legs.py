@@ -26,6 +26,10 @@ CALF_LENGTH = 0.213
 FOOT_SPHERE_OFFSET = (-0.002, 0.0, 0.0)
 # stance joint angles per leg (hip, thigh, calf) [rad]: hip +-0.1 (left +), thigh 0.8 front / 1.0 rear, calf -1.5
 STANCE_POSE = ((0.1, 0.8, -1.5), (-0.1, 0.8, -1.5), (0.1, 1.0, -1.5), (-0.1, 1.0, -1.5))
+FOOT_RADIUS = 0.022
+"""Foot sphere radius [m] (go2.xml)."""
+STANCE_HEIGHT = 0.295
+"""Settled trunk height at the stance pose under go2.xml's PD gains [m]."""
 
 _HIP_X = wp.constant(HIP_ORIGINS[0][0])
 _HIP_Y = wp.constant(HIP_ORIGINS[0][1])

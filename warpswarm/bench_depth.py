@@ -26,10 +26,10 @@ import warpswarm_kernels.raycast as rc
 
 from warpswarm.camera import CameraConfig, DepthNoiseConfig
 from warpswarm.sensor import DepthSensor, EnvGeometry
+from warpswarm.world import STANCE_HEIGHT, STANCE_Q
 
 GO2_MJCF = Path(__file__).resolve().parent / "assets" / "go2.xml"
-STANCE_Q = np.array([0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5])
-STANCE_HEIGHT = 0.295  # [m]
+
 AGREEMENT_TOL = 0.01  # [m]
 BENCH_MOUNT = (0.40, 0.0, 0.04)  # [m] in the trunk frame, just in front of the head cylinder
 

@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
+from warpswarm_kernels.legs import FOOT_RADIUS, STANCE_HEIGHT
 
 from warpswarm.policies import quat_rotate
 
@@ -67,9 +68,7 @@ HIP_OFFSETS_BODY: tuple[tuple[float, float, float], ...] = (
     (-0.1934, 0.142, 0.0),
     (-0.1934, -0.142, 0.0),
 )
-FOOT_RADIUS = 0.022  # [m]; foot-centre height on flat ground
 GRAVITY = 9.81  # [m/s^2]
-STANCE_HEIGHT = 0.295  # settled stance base height [m]
 
 
 def raibert_gain(height: float = STANCE_HEIGHT, gravity: float = GRAVITY) -> float:

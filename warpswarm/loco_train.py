@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import warp as wp
+from warpswarm_kernels.legs import HIP_ORIGINS
 
 from warpswarm.config import LocoTrainConfig
 from warpswarm.rollout import foot_positions, robot_tensors
@@ -41,8 +42,6 @@ def loss_config(cfg: LocoTrainConfig):
     return dataclasses.replace(cfg.loss, swing=0.0)
 
 
-HIP_ORIGINS = ((0.1934, 0.0465), (0.1934, -0.0465), (-0.1934, 0.0465), (-0.1934, -0.0465))
-"""Hip joint origins (x, y) in the trunk frame [m], FL, FR, RL, RR (go2.xml)."""
 
 
 def commanded_feet(q_target: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor) -> torch.Tensor:
@@ -71,7 +70,7 @@ def commanded_feet(q_target: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor
     hz = -cx * torch.sin(thigh) + cz * torch.cos(thigh)
     hy = 0.0955 * side.expand_as(hx)
     # trunk frame: hip origin + Rx(hip) (hx, hy, hz)
-    origin = torch.tensor(HIP_ORIGINS, dtype=q.dtype, device=q.device)
+    origin = torch.tensor(HIP_ORIGINS, dtype=q.dtype, device=q.device)[:, :2]
     tx = origin[:, 0] + hx
     ty = origin[:, 1] + hy * torch.cos(hip) - hz * torch.sin(hip)
     tz = hy * torch.sin(hip) + hz * torch.cos(hip)

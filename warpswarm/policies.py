@@ -90,6 +90,7 @@ from typing import NamedTuple
 
 import torch
 from torch import nn
+from warpswarm_kernels.legs import STANCE_POSE
 
 __all__ = [
     "ObsField",
@@ -153,14 +154,9 @@ def field_slices(fields: Sequence[ObsField]) -> dict[str, slice]:
     return out
 
 
-# Go2 stance pose (warpswarm/assets/make_go2.py STANCE): hip +0.1 left / -0.1 right, thigh 0.8 front / 1.0 rear,
-# calf -1.5 [rad]; order FL, FR, RL, RR x (hip, thigh, calf).
-STANCE_JOINT_POS: tuple[float, ...] = (
-    0.1, 0.8, -1.5,
-    -0.1, 0.8, -1.5,
-    0.1, 1.0, -1.5,
-    -0.1, 1.0, -1.5,
-)
+# Go2 stance pose (hip +0.1 left / -0.1 right, thigh 0.8 front / 1.0 rear, calf -1.5 rad), flattened in the order
+# FL, FR, RL, RR x (hip, thigh, calf).
+STANCE_JOINT_POS: tuple[float, ...] = tuple(angle for leg in STANCE_POSE for angle in leg)
 LOCO_ACTION_SCALE = 0.25  # rad per unit network output (unitree_rl_gym go2_config action_scale)
 LOCO_ACTION_DIM = 12
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
+from warpswarm_kernels import legs
 from warpswarm_kernels import swarm as swarm_kernels
 
 GO2_MJCF = Path(__file__).parent / "assets" / "go2.xml"
@@ -29,10 +30,10 @@ LEG_NAMES = ("FL", "FR", "RL", "RR")
 JOINT_NAMES = tuple(f"{leg}_{j}" for leg in LEG_NAMES for j in ("hip", "thigh", "calf"))
 """Leg joint order used everywhere in warpswarm: FL, FR, RL, RR x (hip, thigh, calf)."""
 
-STANCE_Q = np.array([0.1, 0.8, -1.5, -0.1, 0.8, -1.5, 0.1, 1.0, -1.5, -0.1, 1.0, -1.5], dtype=np.float32)
+STANCE_Q = np.asarray(legs.STANCE_POSE, dtype=np.float32).reshape(-1)
 """Stance joint angles [rad] in :data:`JOINT_NAMES` order (Unitree's Go2 default pose)."""
 
-STANCE_HEIGHT = 0.295
+STANCE_HEIGHT = legs.STANCE_HEIGHT
 """Settled trunk height [m] at the stance pose under the PD gains of ``go2.xml``."""
 
 SPAWN_HEIGHT = 0.335
