@@ -226,6 +226,8 @@ class LocoTrainConfig:
     """A robot whose base is lower than this (about half the 0.295 m stance) has fallen and is reset [m]."""
     checkpoint_every: int = 250
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
+    command_warmup: int = 0
+    """Commanded speeds and yaw rates are scaled by min(1, step / command_warmup) (a curriculum; 0 disables) [steps]."""
     loss: LocoLossConfig = field(default_factory=LocoLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)

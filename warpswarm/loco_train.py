@@ -171,13 +171,14 @@ class LocoTrainer:
             return
         lo, hi = self.cfg.max_speed_range
         max_speed = lo + (hi - lo) * self._rand(k)
-        speed = max_speed * self._rand(k)
+        scale = min(1.0, self.step_count / self.cfg.command_warmup) if self.cfg.command_warmup else 1.0
+        speed = max_speed * self._rand(k) * scale
         # half the robots walk forward (+-30 deg), the rest in any direction
         forward = self._rand(k) < 0.5
         angle = torch.where(forward, (self._rand(k) - 0.5) * (math.pi / 3), (self._rand(k) * 2 - 1) * math.pi)
         standing = self._rand(k) < 0.1
         speed = torch.where(standing, torch.zeros_like(speed), speed)
-        yaw_rate = (self._rand(k) * 2 - 1) * self.cfg.max_yaw_rate
+        yaw_rate = (self._rand(k) * 2 - 1) * self.cfg.max_yaw_rate * scale
         yaw_rate = torch.where(self._rand(k) < 1 / 3, torch.zeros_like(yaw_rate), yaw_rate)
         self.cmd.vel_yaw[ids] = torch.stack([speed * torch.cos(angle), speed * torch.sin(angle)], dim=-1)
         self.cmd.yaw_rate[ids] = yaw_rate
@@ -397,7 +398,7 @@ def trainer_extra_state(tr: LocoTrainer) -> dict:
     return {"world": world_state_to_tensors(tr.world), "gait": tr.gait.state_dict(),
             "cmd": {"vel_yaw": c.vel_yaw, "yaw_rate": c.yaw_rate, "heading": c.heading, "max_speed": c.max_speed,
                     "next_resample": c.next_resample},
-            "episode_start": tr.episode_start, "sim_time": tr.sim_time, "falls": tr.falls}
+            "episode_start": tr.episode_start, "sim_time": tr.sim_time, "falls": tr.falls, "step_count": tr.step_count}
 
 
 def load_trainer_extra_state(tr: LocoTrainer, extra: dict) -> None:
@@ -408,6 +409,7 @@ def load_trainer_extra_state(tr: LocoTrainer, extra: dict) -> None:
     tr.episode_start.copy_(extra["episode_start"].to(tr.device))
     tr.sim_time = extra["sim_time"]
     tr.falls = extra["falls"]
+    tr.step_count = extra["step_count"]
 
 
 # ---------------------------------------------------------------------------------------------------------------
