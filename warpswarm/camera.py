@@ -195,3 +195,11 @@ def normalize_depth(
         device=depth.device,
     )
     return out
+
+
+POLICY_CAMERA = CameraConfig(supersample=4)
+"""The camera the navigation policy trains and runs with: 4 x 4 rays per pixel (64 x 48) reduced to 16 x 12 by
+nearest-depth pooling, as the paper's predecessor did. At one ray per pixel another Go2 1.7 m straight ahead
+changed 0 of 192 pixels (rear view) and a broadside Go2 at 4 m none; with 4 x 4 rays 12 and 2 pixels
+(``tests/test_camera_visibility.py``)."""
+

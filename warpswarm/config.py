@@ -32,7 +32,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
-from warpswarm.camera import CameraConfig
+from warpswarm.camera import POLICY_CAMERA, CameraConfig
 from warpswarm.losses import LocoLossConfig, NavLossConfig
 
 __all__ = [
@@ -152,7 +152,7 @@ class NavTrainConfig:
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Forward simulation."""
-    camera: CameraConfig = field(default_factory=CameraConfig)
+    camera: CameraConfig = field(default_factory=lambda: POLICY_CAMERA)
     """Depth camera and its noise model (warpswarm.camera)."""
 
     def __post_init__(self) -> None:

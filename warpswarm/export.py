@@ -32,7 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from warpswarm.camera import NORMALIZE_FAR, NORMALIZE_NEAR, CameraConfig
+from warpswarm.camera import NORMALIZE_FAR, NORMALIZE_NEAR, POLICY_CAMERA, CameraConfig
 from warpswarm.config import NavTrainConfig, config_from_dict
 from warpswarm.policies import (
     DEFAULT_MAX_HEADING_OFFSET,
@@ -150,7 +150,7 @@ def nav_policy_metadata(policy: NavPolicy, *, camera: CameraConfig | None = None
 
     Args:
         policy: The policy being exported.
-        camera: Camera model used in training; defaults to :class:`warpswarm.camera.CameraConfig()`.
+        camera: Camera model used in training; defaults to :data:`warpswarm.camera.POLICY_CAMERA`.
         control_hz: Policy rate [Hz].
         max_yaw_rate: Yaw-rate bound of :func:`warpswarm.policies.nav_command` [rad/s].
         max_heading_offset: Heading-offset bound of :func:`warpswarm.policies.nav_command` [rad].
@@ -159,7 +159,7 @@ def nav_policy_metadata(policy: NavPolicy, *, camera: CameraConfig | None = None
     Returns:
         The metadata dict.
     """
-    camera = camera or CameraConfig()
+    camera = camera or POLICY_CAMERA
     if (camera.height, camera.width) != NAV_DEPTH_SHAPE[1:]:
         raise ValueError(f"camera renders {camera.height}x{camera.width}, the policy takes {NAV_DEPTH_SHAPE[1:]}")
     return {

@@ -189,10 +189,10 @@ class PolicyDriver:
 
 def make_sensor(world: SwarmWorld, camera=None):
     """A :class:`warpswarm.sensor.DepthSensor` for every robot of ``world`` (static geometry from its scenes)."""
-    from warpswarm.camera import CameraConfig
+    from warpswarm.camera import POLICY_CAMERA
     from warpswarm.sensor import DepthSensor
 
     lay = world.layout
     static = [s.static_primitives() if s is not None else None for s in world.scenes]
     return DepthSensor(world.model, lay.trunk_body, lay.robot_env, lay.robot_of_body, static,
-                       camera=camera or CameraConfig(), device=str(world.device), env_origin=lay.env_origin)
+                       camera=camera or POLICY_CAMERA, device=str(world.device), env_origin=lay.env_origin)
