@@ -27,6 +27,7 @@ dtype ``torch.float32`` for training and ``torch.float64`` for gradient checks; 
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import math
 from collections.abc import Sequence
@@ -61,7 +62,7 @@ _SCALARS = {torch.float32: wp.float32, torch.float64: wp.float64}
 GO2_XML = Path(__file__).with_name("assets") / "go2.xml"
 
 
-class _TapeEngine:
+class _TapeEngine(abc.ABC):
     """Preallocated arrays, one tape, and optional forward/backward graphs.
 
     Subclasses allocate their arrays, register differentiable inputs and outputs, and implement ``_prepare``
@@ -130,11 +131,13 @@ class _TapeEngine:
         self._graphs = None
 
     # -- forward / backward ---------------------------------------------------------------------------------
+    @abc.abstractmethod
     def _prepare(self) -> None:
-        raise NotImplementedError
+        """Untaped set-up before each forward (copy the initial state, zero the loss accumulators)."""
 
+    @abc.abstractmethod
     def _record(self) -> None:
-        raise NotImplementedError
+        """Launch the window's kernels; called inside ``wp.Tape()`` (and inside graph capture on CUDA)."""
 
     def _forward_eager(self) -> None:
         self.tape.reset()
