@@ -15,10 +15,7 @@ def test_rigid_body_surrogate_tracks_a_newton_rollout():
         for p in trainer.policy.parameters():
             p.add_(0.05 * torch.randn_like(p))  # non-trivial joint targets, robots moving
     joint_target, w = trainer.rollout()
-    trainer.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
-                                  base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
-                                  swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
-                                  yaw_rate_ref=w["yaw_rate_ref"])
+    trainer.load_window(w)
     out = trainer.surrogate(joint_target)
     torch.testing.assert_close(out.positions, w["pos"], atol=1e-6, rtol=0)
     torch.testing.assert_close(out.velocities, w["vel"], atol=1e-5, rtol=0)

@@ -266,10 +266,7 @@ class LocoTrainer:
         t0 = time.perf_counter()
         joint_target, w = self.rollout()
         w, bad_window = sanitize_window(w)
-        self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
-                                   base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
-                                   swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
-                                   yaw_rate_ref=w["yaw_rate_ref"])
+        self.load_window(w)
         out = self.surrogate(joint_target)
         result = self.registry(out)
         swing = swing_loss(joint_target, w)
@@ -314,12 +311,16 @@ class LocoTrainer:
         """Surrogate loss of a recorded window with the joint targets recomputed from its observations by the
         current policy (a fixed batch: used to check that an update decreases the loss)."""
         joint_target = self.policy.joint_targets(self.policy(obs))
-        w = window
+        self.load_window(window)
+        return (self.registry(self.surrogate(joint_target)).total
+                + self.swing_weight * swing_loss(joint_target, window))
+
+    def load_window(self, w: dict) -> None:
+        """Hand a recorded window (simulated states and references, detached) to the rigid-body surrogate."""
         self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
                                    base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
                                    swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
                                    yaw_rate_ref=w["yaw_rate_ref"])
-        return self.registry(self.surrogate(joint_target)).total + self.swing_weight * swing_loss(joint_target, w)
 
     def state_objects(self) -> dict:
         """Everything a checkpoint must hold to resume this trainer."""
@@ -417,9 +418,10 @@ def load_trainer_extra_state(tr: LocoTrainer, extra: dict) -> None:
 
 
 def resolve_device(name: str) -> str:
-    if name == "auto":
-        return "cuda:0" if wp.is_cuda_available() else "cpu"
-    return name
+    """``"auto"`` -> :func:`warpswarm.world.default_device`, anything else unchanged."""
+    from warpswarm.world import default_device
+
+    return default_device() if name == "auto" else name
 
 
 def main(argv=None) -> int:

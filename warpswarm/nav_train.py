@@ -149,13 +149,8 @@ class NavTrainer:
             drv.cmd_yaw_rate = cmd.yaw_rate.detach()
             drv.cmd_heading = cmd.heading.detach()
             for _ in range(NAV_EVERY):
-                drv.frame = 1  # the navigation command above stands for this control period
-                with torch.no_grad():
-                    if drv.loco is not None:
-                        targets_q = drv.loco.joint_targets(drv.loco(drv.loco_inputs()))
-                        world.set_leg_targets(wp.from_torch(targets_q.contiguous().float()))
+                drv.locomotion_step()  # the navigation command above stands for this control period
                 world.step()
-                drv.gait.advance(CONTROL_DT)
                 self.sim_time += CONTROL_DT
                 positions.append(drv.robot.pos.clone())
         window = {"positions": torch.stack(positions), "targets": torch.stack(targets)}

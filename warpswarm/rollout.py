@@ -165,13 +165,19 @@ class PolicyDriver:
                 self.cmd_vel_yaw, self.cmd_yaw_rate, self.cmd_heading = cmd.vel_yaw_frame, cmd.yaw_rate, cmd.heading
             else:
                 self.straight_command()
+        self.locomotion_step()
+        self.frame += 1
+
+    @torch.no_grad()
+    def locomotion_step(self) -> None:
+        """Set this control step's leg targets from the current commands (the locomotion policy, or the stance pose
+        without one) and advance the gait clock."""
         if self.loco is not None:
             targets = self.loco.joint_targets(self.loco(self.loco_inputs()))
         else:
             targets = torch.as_tensor(STANCE_Q, device=self.device).expand(self.world.n_robots, 12)
         self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
         self.gait.advance(CONTROL_DT)
-        self.frame += 1
 
     def reset(self, robots: np.ndarray) -> None:
         """Reset policy-side state (GRU, gait clock, commands) of the given robots after a world reset."""
