@@ -228,12 +228,21 @@ class LocoTrainConfig:
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
     command_warmup: int = 0
     """Commanded speeds and yaw rates are scaled by min(1, step / command_warmup) (a curriculum; 0 disables) [steps]."""
+    init: str = "none"
+    """Policy initialisation before the surrogate-gradient steps: ``none`` (fresh MLP) or ``heuristic`` (DAgger
+    distillation of the model-based trot controller, :mod:`warpswarm.loco_distill`)."""
+    distill_iters: int = 200
+    """DAgger iterations (one 20-frame window each) for ``init = heuristic`` [-]."""
+    distill_max_speed: float = 1.0
+    """Commanded speeds during distillation are capped here (the controller falls more above it) [m/s]."""
     loss: LocoLossConfig = field(default_factory=LocoLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Forward simulation."""
 
     def __post_init__(self) -> None:
+        if self.init not in ("none", "heuristic"):
+            raise ValueError(f"init must be 'none' or 'heuristic', got {self.init!r}")
         _check_positive(self, "envs", "robots_per_env", "opt_steps", "sim_steps_per_opt_step", "episode_timeout",
                         "lr", "lr_min", "max_yaw_rate", "max_heading_offset", "swing_apex_height",
                         "fall_roll", "fall_pitch", "fall_min_height", "checkpoint_every")

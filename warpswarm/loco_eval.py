@@ -37,14 +37,19 @@ EFFORT = np.array([23.7, 23.7, 45.43] * 4)
 
 def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: str = "cpu",
                     speeds=SPEEDS, conditions=tuple(CONDITIONS), seed: int = 0) -> dict:
-    """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc)."""
+    """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc).
+
+    ``policy`` is a :class:`warpswarm.policies.LocoPolicy` or any object with ``act(gait, robot, cmd_vel_yaw,
+    cmd_yaw_rate, heading) -> [n, 12] joint targets`` (:class:`warpswarm.trot.TrotController`).
+    """
     from warpswarm.gait import TrotGait
     from warpswarm.policies import loco_observation, world_to_yaw_frame, wrap_angle
     from warpswarm.rollout import robot_tensors
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
     tdev = torch.device(wp.device_to_torch(device))
-    policy = policy.to(tdev).eval()
+    if isinstance(policy, torch.nn.Module):
+        policy = policy.to(tdev).eval()
     results = {}
     traces = {}
     for name in conditions:
@@ -67,9 +72,12 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 with torch.no_grad():
                     heading = r.yaw + wrap_angle(heading + cmd_w * CONTROL_DT - r.yaw).clamp(-math.pi / 2,
                                                                                              math.pi / 2)
-                    obs = loco_observation(gait.phase, cmd_v, cmd_w, wrap_angle(heading - r.yaw), r.ang_vel_body,
-                                           r.rpy[:, :2], r.leg_q, r.leg_qd)
-                    q_target = policy.joint_targets(policy(obs))
+                    if isinstance(policy, torch.nn.Module):
+                        obs = loco_observation(gait.phase, cmd_v, cmd_w, wrap_angle(heading - r.yaw),
+                                               r.ang_vel_body, r.rpy[:, :2], r.leg_q, r.leg_qd)
+                        q_target = policy.joint_targets(policy(obs))
+                    else:
+                        q_target = policy.act(gait, r, cmd_v, cmd_w, heading)
                 world.set_leg_targets(wp.from_torch(q_target.contiguous()))
                 tau = (KP * (q_target - r.leg_q) - KD * r.leg_qd).cpu().numpy()
                 world.step()

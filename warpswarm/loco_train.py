@@ -218,7 +218,6 @@ class LocoTrainer:
     def rollout(self):
         """Simulate one window; returns (joint targets with grad [T,n,12], detached window data)."""
         from warpswarm.gait import hip_positions
-        from warpswarm.policies import wrap_angle, yaw_frame_to_world
 
         T = self.cfg.sim_steps_per_opt_step
         snaps, targets, foot_ref, v_ref, yaw_ref, yaw_rate_ref = [self._snapshot()], [], [], [], [], []
@@ -235,12 +234,9 @@ class LocoTrainer:
             contact.append((foot_positions(self.world)[..., 2] < CONTACT_HEIGHT).float())
             # references for step k+1: the heading advances with the yaw-rate command, kept within
             # max_heading_offset of the actual yaw (the navigation policy's planned-heading bound)
-            lim = self.cfg.max_heading_offset
-            ahead = wrap_angle(self.cmd.heading + self.cmd.yaw_rate * CONTROL_DT - self.robot.yaw)
-            self.cmd.heading = self.robot.yaw + ahead.clamp(-lim, lim)
+            v_world = self.advance_heading()
             yaw_ref.append(self.cmd.heading.clone())
             yaw_rate_ref.append(self.cmd.yaw_rate.clone())
-            v_world = yaw_frame_to_world(self.cmd.vel_yaw, self.cmd.heading)
             v_ref.append(torch.cat([v_world, torch.zeros_like(v_world[:, :1])], dim=-1))
             self.world.set_leg_targets(wp.from_torch(q_target.detach().contiguous()))
             self.world.step()
@@ -281,17 +277,11 @@ class LocoTrainer:
         self.scheduler.step()
         # tracking error of the simulated robots against the command, in the yaw frame
         vel_err = (w["vel"][1:, :, :2] - w["v_ref"][:, :, :2]).norm(dim=-1)
-        fallen = self.fallen()
-        timeout = (self.sim_time - self.episode_start) > self.cfg.episode_timeout
         bad = bad_window.clone()
         bad[guard.bad_robots.to(self.device)] = True
         if guard.reset_all:
             bad[:] = True
-        reset = fallen | timeout | bad
-        self.falls += int(fallen.sum())
-        self.reset(reset.nonzero().squeeze(-1))
-        due = (self.cmd.next_resample <= self.sim_time) & ~reset
-        self.resample_commands(due.nonzero().squeeze(-1))
+        fallen = self.end_window(bad)
         self.step_count += 1
         dt = time.perf_counter() - t0
         metrics = {f"loss/{k}": float(v) for k, v in result.terms.items()}
@@ -306,6 +296,30 @@ class LocoTrainer:
             "grad_norm": float(grad_norm),
         })
         return metrics
+
+    def end_window(self, bad: torch.Tensor | None = None) -> torch.Tensor:
+        """Reset fallen, timed-out and ``bad`` robots individually and resample due commands; returns the [n] fallen
+        mask."""
+        fallen = self.fallen()
+        timeout = (self.sim_time - self.episode_start) > self.cfg.episode_timeout
+        reset = fallen | timeout
+        if bad is not None:
+            reset = reset | bad
+        self.falls += int(fallen.sum())
+        self.reset(reset.nonzero().squeeze(-1))
+        due = (self.cmd.next_resample <= self.sim_time) & ~reset
+        self.resample_commands(due.nonzero().squeeze(-1))
+        return fallen
+
+    def advance_heading(self) -> torch.Tensor:
+        """Advance the planned heading by the yaw-rate command for the next frame (kept within
+        ``max_heading_offset`` of the actual yaw); returns the commanded velocity in world coordinates [n, 2]."""
+        from warpswarm.policies import wrap_angle, yaw_frame_to_world
+
+        lim = self.cfg.max_heading_offset
+        ahead = wrap_angle(self.cmd.heading + self.cmd.yaw_rate * CONTROL_DT - self.robot.yaw)
+        self.cmd.heading = self.robot.yaw + ahead.clamp(-lim, lim)
+        return yaw_frame_to_world(self.cmd.vel_yaw, self.cmd.heading)
 
     def window_loss(self, window: dict, obs: torch.Tensor) -> torch.Tensor:
         """Surrogate loss of a recorded window with the joint targets recomputed from its observations by the
@@ -417,6 +431,43 @@ def load_trainer_extra_state(tr: LocoTrainer, extra: dict) -> None:
 # CLI: python train/loco.py [--flags] | --test | --eval CKPT
 
 
+def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
+    """``--init heuristic``: distil the trot controller into the policy (commands capped at
+    ``distill_max_speed``), log it to ``distill.jsonl`` and save ``distilled.pt`` in the run folder."""
+    import json
+    import os
+
+    from warpswarm.loco_distill import distill
+
+    cfg = trainer.cfg
+    lo, hi = cfg.max_speed_range
+    cap = cfg.distill_max_speed
+    trainer.cfg = dataclasses_replace(cfg, max_speed_range=(min(lo, cap), min(hi, cap)))
+    trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))
+    bar = run.progress(iters, desc="distil")
+    log_path = run.path / "distill.jsonl"
+    with open(log_path, "w") as log:
+        def progress(i, m):
+            log.write(json.dumps({"iter": i + 1, **m}) + "\n")
+            log.flush()
+            bar.update(1)
+            bar.set_postfix(mse=f"{m['distill/mse']:.4f}", falls=f"{m['rate/fall']:.3f}")
+
+        distill(trainer, iters, progress=progress)
+    bar.close()
+    trainer.cfg = cfg
+    trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))
+    tmp = run.path / "distilled.pt.tmp"
+    torch.save({"model": trainer.policy.state_dict()}, tmp)
+    os.replace(tmp, run.path / "distilled.pt")
+
+
+def dataclasses_replace(obj, **changes):
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)
+
+
 def resolve_device(name: str) -> str:
     """``"auto"`` -> :func:`warpswarm.world.default_device`, anything else unchanged."""
     from warpswarm.world import default_device
@@ -465,6 +516,8 @@ def main(argv=None) -> int:
         ckpt = run.load_latest(**trainer.state_objects())
         start = ckpt.step
         load_trainer_extra_state(trainer, ckpt.extra)
+    elif cfg.init == "heuristic":
+        initialise_from_controller(trainer, run, iters=2 if args.test else cfg.distill_iters)
     with run.metrics(start_step=start) as log:
         bar = run.progress(cfg.opt_steps, initial=start, desc="loco")
         for step in range(start, cfg.opt_steps):

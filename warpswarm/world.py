@@ -278,12 +278,14 @@ class SwarmWorld:
         newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
         builder.rigid_gap = contact_gap
         static_cfg = newton.ModelBuilder.ShapeConfig(gap=contact_gap, mu=0.8)
+        # the MJCF places the trunk at its own height; the spawn transform must not add it a second time
+        mjcf_trunk_z = float(robot.joint_q[2])
         for e in range(n_envs):
             if layout == "worlds":
                 builder.begin_world()
             for k in range(robots_per_env):
                 r = e * robots_per_env + k
-                pos = env_origin[e] + np.array([spawn_xy[r, 0], spawn_xy[r, 1], SPAWN_HEIGHT])
+                pos = env_origin[e] + np.array([spawn_xy[r, 0], spawn_xy[r, 1], SPAWN_HEIGHT - mjcf_trunk_z])
                 rot = wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(spawn_yaw[r]))
                 builder.add_builder(robot, xform=wp.transform(wp.vec3(*pos), rot))
             if scenes[e] is not None:
