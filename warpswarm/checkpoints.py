@@ -9,6 +9,16 @@ import torch
 
 from warpswarm.runs import CheckpointNotFoundError
 
+DEFAULT_LOCO_CHECKPOINT = Path(__file__).parent / "assets" / "loco_go2.pt"
+"""The committed trained locomotion policy (README: how it was trained and how it walks)."""
+
+
+def resolve_loco_checkpoint(path: str | Path | None) -> Path:
+    """``None`` or ``"default"`` -> :data:`DEFAULT_LOCO_CHECKPOINT`; anything else as a path."""
+    if path is None or str(path) == "default":
+        return DEFAULT_LOCO_CHECKPOINT
+    return Path(path)
+
 
 def _state_dict(path: str | Path, key: str) -> dict:
     p = Path(path)
@@ -21,12 +31,13 @@ def _state_dict(path: str | Path, key: str) -> dict:
     return models[key]
 
 
-def load_loco_policy(path: str | Path):
-    """A :class:`warpswarm.policies.LocoPolicy` in eval mode from a locomotion checkpoint."""
+def load_loco_policy(path: str | Path | None = None):
+    """A :class:`warpswarm.policies.LocoPolicy` in eval mode from a locomotion checkpoint (``None`` / ``"default"``:
+    the committed one)."""
     from warpswarm.policies import LocoPolicy
 
     policy = LocoPolicy()
-    policy.load_state_dict(_state_dict(path, "loco"))
+    policy.load_state_dict(_state_dict(resolve_loco_checkpoint(path), "loco"))
     return policy.eval()
 
 

@@ -228,15 +228,22 @@ class LocoTrainConfig:
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
     command_warmup: int = 0
     """Commanded speeds and yaw rates are scaled by min(1, step / command_warmup) (a curriculum; 0 disables) [steps]."""
-    init: str = "none"
+    init: str = "heuristic"
     """Policy initialisation before the surrogate-gradient steps: ``none`` (fresh MLP) or ``heuristic`` (DAgger
     distillation of the model-based trot controller, :mod:`warpswarm.loco_distill`)."""
     distill_iters: int = 200
     """DAgger iterations (one 20-frame window each) for ``init = heuristic`` [-]."""
     distill_max_speed: float = 1.0
     """Commanded speeds during distillation are capped here (the controller falls more above it) [m/s]."""
-    loss: LocoLossConfig = field(default_factory=LocoLossConfig)
-    """Loss coefficients."""
+    anchor_weight: float = 10.0
+    """With ``init = heuristic``: weight of the squared distance [1/rad^2] between the policy's joint offsets and
+    the distilled policy's on each window's observations, added to the surrogate loss (a trust region that keeps
+    the gait the distillation found while the surrogate gradient improves tracking; 0 disables)."""
+    loss: LocoLossConfig = field(default_factory=lambda: LocoLossConfig(angular_velocity=0.01))
+    """Loss coefficients: the paper's, except alpha_omega = 0.01 instead of 1. With alpha_omega = 1 the angular-velocity
+    term (its gradient acts through ground-reaction-force moments about the trunk, ~300x the leverage of the linear
+    terms) drove the joint offsets from 0.7 to 17 rad^2 and 27 % of the robots fell per window within 250 steps,
+    even anchored to the distilled policy; with 0.01 the same run kept 0 falls (README, locomotion)."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Forward simulation."""
 

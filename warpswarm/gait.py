@@ -46,6 +46,8 @@ __all__ = [
     "FOOT_RADIUS",
     "GRAVITY",
     "STANCE_HEIGHT",
+    "SPEED_LINK",
+    "frequency_for_speed",
     "raibert_gain",
     "foot_phases",
     "stance_mask",
@@ -69,6 +71,33 @@ HIP_OFFSETS_BODY: tuple[tuple[float, float, float], ...] = (
     (-0.1934, -0.142, 0.0),
 )
 GRAVITY = 9.81  # [m/s^2]
+
+
+SPEED_LINK: tuple[float, float] = (0.0, 1.5)
+"""Commanded speeds [m/s] that map to the lowest and highest gait frequency (:func:`frequency_for_speed`)."""
+
+
+def frequency_for_speed(speed: torch.Tensor, freq_range: tuple[float, float] = (1.7, 2.5),
+                        speed_link: tuple[float, float] = SPEED_LINK) -> torch.Tensor:
+    """Gait frequency for a commanded speed: linear from ``freq_range[0]`` at ``speed_link[0]`` to
+    ``freq_range[1]`` at ``speed_link[1]``, clamped.
+
+    The paper samples the frequency in 1.7-2.5 Hz and the maximum speed in 0.51-1.5 m/s; drawn independently, a
+    1.7 Hz robot commanded 1.5 m/s needs ``v (1 - swing_ratio) / f`` = 0.44 m strides, past the Go2 leg's reach
+    of about +-0.15 m under the hip, and in this simulation the trot controller fell at 1.0 m/s at 1.7 Hz but not at
+    2.5 Hz. Tying the frequency to the command keeps every stride within reach and lets the locomotion policy infer
+    the frequency from its observed command.
+
+    Args:
+        speed: [...] commanded speeds [m/s].
+
+    Returns:
+        [...] frequencies [Hz].
+    """
+    lo, hi = freq_range
+    s0, s1 = speed_link
+    u = ((speed - s0) / max(s1 - s0, 1e-9)).clamp(0.0, 1.0)
+    return lo + (hi - lo) * u
 
 
 def raibert_gain(height: float = STANCE_HEIGHT, gravity: float = GRAVITY) -> float:
@@ -227,16 +256,20 @@ class TrotGait:
         ground_height: Landing foot-centre height [m].
         device: Torch device.
         generator: RNG for frequencies (and random phases); ``None`` uses torch's global RNG.
+        speed_link: Speeds [m/s] mapped to the ends of ``freq_range`` when :meth:`advance` gets command speeds
+            (:func:`frequency_for_speed`); ``None`` keeps the uniformly sampled frequencies.
     """
 
     def __init__(self, n_robots: int, *, freq_range: tuple[float, float] = (1.7, 2.5), swing_ratio: float = 0.5,
                  apex_height: float = 0.08, gain: float | None = None, ground_height: float = FOOT_RADIUS,
-                 device: torch.device | str = "cpu", generator: torch.Generator | None = None) -> None:
+                 device: torch.device | str = "cpu", generator: torch.Generator | None = None,
+                 speed_link: tuple[float, float] | None = SPEED_LINK) -> None:
         if not 0.0 < swing_ratio < 1.0:
             raise ValueError(f"swing_ratio must lie in (0, 1), got {swing_ratio}")
         if not 0.0 < freq_range[0] <= freq_range[1]:
             raise ValueError(f"freq_range must be 0 < min <= max, got {freq_range}")
         self.n_robots = n_robots
+        self.speed_link = speed_link
         self.freq_range = (float(freq_range[0]), float(freq_range[1]))
         self.swing_ratio = float(swing_ratio)
         self.apex_height = float(apex_height)
@@ -314,17 +347,21 @@ class TrotGait:
         """[n, 2] (sin, cos) of the clock for :func:`warpswarm.policies.loco_observation`."""
         return phase_features(self.phase)
 
-    def advance(self, dt: float) -> GaitEvents:
+    def advance(self, dt: float, command_speed: torch.Tensor | None = None) -> GaitEvents:
         """Advance every clock by ``dt``.
 
         Args:
             dt: Time step [s]; must satisfy ``f * dt < min(swing_ratio, 1 - swing_ratio)`` so no phase is skipped.
+            command_speed: [n] commanded speeds [m/s]; when given (and ``speed_link`` is set), each robot's frequency
+                first follows its command (:func:`frequency_for_speed`).
 
         Returns:
             :class:`GaitEvents` of this step.
         """
         if dt * self.freq_range[1] >= min(self.swing_ratio, 1.0 - self.swing_ratio):
             raise ValueError(f"dt = {dt} s skips whole stance/swing phases at {self.freq_range[1]} Hz")
+        if command_speed is not None and self.speed_link is not None:
+            self.freq = frequency_for_speed(command_speed.to(self.freq.dtype), self.freq_range, self.speed_link)
         before = self.stance
         self.phase = torch.remainder(self.phase + self.freq * dt, 1.0)
         after = self.stance

@@ -19,6 +19,7 @@ import warp as wp
 
 from warpswarm.world import CONTROL_DT
 
+
 def controller_targets(trainer, controller) -> torch.Tensor:
     """The trot controller's joint targets [n, 12] for the trainer's robots, commands and gait clocks."""
     return controller.act(trainer.gait, trainer.robot, trainer.cmd.vel_yaw, trainer.cmd.yaw_rate,
@@ -71,7 +72,7 @@ def distill(trainer, iters: int, *, controller=None, lr: float = 1e-3, updates_p
             trainer.world.set_leg_targets(wp.from_torch(q.detach().contiguous()))
             trainer.world.step()
             trainer.sim_time += CONTROL_DT
-            events = trainer.gait.advance(CONTROL_DT)
+            events = trainer.gait.advance(CONTROL_DT, trainer.cmd.vel_yaw.norm(dim=-1))
             trainer.gait.latch_liftoff(foot_positions(trainer.world), events.lifted)
         fallen = trainer.end_window()
         mse = 0.0

@@ -81,7 +81,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 world.set_leg_targets(wp.from_torch(q_target.contiguous()))
                 tau = (KP * (q_target - r.leg_q) - KD * r.leg_qd).cpu().numpy()
                 world.step()
-                gait.advance(CONTROL_DT)
+                gait.advance(CONTROL_DT, cmd_v.norm(dim=-1))
                 fallen = world.turned_over()
                 if fallen.any():
                     fallen_ever |= fallen

@@ -148,6 +148,10 @@ class LocoTrainer:
                                              loss=self.loss_cfg, device=self.device,
                                              use_graph=self.device.type == "cuda")
         self.guard = NanGuard()
+        # the distilled policy the training is anchored to (set by set_anchor; a placeholder to load into on resume)
+        self.anchor = None
+        if cfg.init == "heuristic" and cfg.anchor_weight > 0:
+            self.anchor = LocoPolicy().to(self.device).requires_grad_(False)
         self.robot = robot_tensors(self.world)
         self.episode_start = torch.zeros(n, device=self.device)
         self.cmd = Commands(torch.zeros(n, 2, device=self.device), torch.zeros(n, device=self.device),
@@ -241,7 +245,7 @@ class LocoTrainer:
             self.world.set_leg_targets(wp.from_torch(q_target.detach().contiguous()))
             self.world.step()
             self.sim_time += CONTROL_DT
-            events = self.gait.advance(CONTROL_DT)
+            events = self.gait.advance(CONTROL_DT, self.cmd.vel_yaw.norm(dim=-1))
             feet = foot_positions(self.world)
             self.gait.latch_liftoff(feet, events.lifted)
             r = self.robot
@@ -268,6 +272,10 @@ class LocoTrainer:
         swing = swing_loss(joint_target, w)
         result.terms["swing"] = swing.detach()
         total = result.total + self.swing_weight * swing
+        if self.anchor is not None:
+            anchor = self.anchor_loss(joint_target, w["obs"])
+            result.terms["anchor"] = anchor.detach()
+            total = total + self.cfg.anchor_weight * anchor
         result = type(result)(total=total, terms=result.terms)
         self.optimizer.zero_grad(set_to_none=True)
         result.total.backward()
@@ -296,6 +304,19 @@ class LocoTrainer:
             "grad_norm": float(grad_norm),
         })
         return metrics
+
+    def set_anchor(self) -> None:
+        """Freeze a copy of the current policy as the anchor of the ``anchor_weight`` term."""
+        if self.anchor is not None:
+            self.anchor.load_state_dict(self.policy.state_dict())
+
+    def anchor_loss(self, joint_target: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """Mean over robots and frames of the squared offset difference to the anchor policy (0 without one)."""
+        if self.anchor is None:
+            return joint_target.new_zeros(())
+        with torch.no_grad():
+            ref = self.anchor.joint_targets(self.anchor(obs))
+        return ((joint_target - ref) ** 2).sum(-1).mean()
 
     def end_window(self, bad: torch.Tensor | None = None) -> torch.Tensor:
         """Reset fallen, timed-out and ``bad`` robots individually and resample due commands; returns the [n] fallen
@@ -327,7 +348,8 @@ class LocoTrainer:
         joint_target = self.policy.joint_targets(self.policy(obs))
         self.load_window(window)
         return (self.registry(self.surrogate(joint_target)).total
-                + self.swing_weight * swing_loss(joint_target, window))
+                + self.swing_weight * swing_loss(joint_target, window)
+                + self.cfg.anchor_weight * self.anchor_loss(joint_target, obs))
 
     def load_window(self, w: dict) -> None:
         """Hand a recorded window (simulated states and references, detached) to the rigid-body surrogate."""
@@ -338,7 +360,10 @@ class LocoTrainer:
 
     def state_objects(self) -> dict:
         """Everything a checkpoint must hold to resume this trainer."""
-        return {"models": {"loco": self.policy}, "optimizers": {"loco": self.optimizer},
+        models = {"loco": self.policy}
+        if self.anchor is not None:
+            models["anchor"] = self.anchor
+        return {"models": models, "optimizers": {"loco": self.optimizer},
                 "schedulers": {"loco": self.scheduler}, "generators": {"train": self.gen}}
 
 
@@ -457,6 +482,7 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     bar.close()
     trainer.cfg = cfg
     trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))
+    trainer.set_anchor()
     tmp = run.path / "distilled.pt.tmp"
     torch.save({"model": trainer.policy.state_dict()}, tmp)
     os.replace(tmp, run.path / "distilled.pt")

@@ -177,7 +177,7 @@ class PolicyDriver:
         else:
             targets = torch.as_tensor(STANCE_Q, device=self.device).expand(self.world.n_robots, 12)
         self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
-        self.gait.advance(CONTROL_DT)
+        self.gait.advance(CONTROL_DT, self.cmd_vel_yaw.norm(dim=-1))
 
     def reset(self, robots: np.ndarray) -> None:
         """Reset policy-side state (GRU, gait clock, commands) of the given robots after a world reset."""
