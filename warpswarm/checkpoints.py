@@ -9,7 +9,7 @@ import torch
 
 from warpswarm.runs import CheckpointNotFoundError
 
-DEFAULT_LOCO_CHECKPOINT = Path(__file__).parent / "assets" / "loco_go2.pt"
+DEFAULT_LOCO_CHECKPOINT = Path(__file__).parent / "assets" / "policies" / "loco_go2.pt"
 """The committed trained locomotion policy (README: how it was trained and how it walks)."""
 
 

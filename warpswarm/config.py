@@ -144,8 +144,10 @@ class NavTrainConfig:
     """Per-second decay of gradients through time, multiplied as grad_decay**dt per step [-] (DiffPhysDrone)."""
     freeze_loco: bool = True
     """Keep the locomotion policy fixed (loaded from ``loco_checkpoint``) while training navigation."""
-    loco_checkpoint: str | None = None
-    """Locomotion checkpoint to load (``none`` = freshly initialised, only sensible with --no-freeze-loco)."""
+    loco_checkpoint: str | None = "default"
+    """Locomotion checkpoint to load: ``default`` = the committed trained policy
+    (``warpswarm/assets/policies/loco_go2.pt``), a path, or ``none`` (freshly initialised, robots hold their stance;
+    only sensible with --no-freeze-loco)."""
     checkpoint_every: int = 50
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
     loss: NavLossConfig = field(default_factory=NavLossConfig)
@@ -231,9 +233,9 @@ class LocoTrainConfig:
     init: str = "heuristic"
     """Policy initialisation before the surrogate-gradient steps: ``none`` (fresh MLP) or ``heuristic`` (DAgger
     distillation of the model-based trot controller, :mod:`warpswarm.loco_distill`)."""
-    distill_iters: int = 200
+    distill_iters: int = 400
     """DAgger iterations (one 20-frame window each) for ``init = heuristic`` [-]."""
-    distill_max_speed: float = 1.0
+    distill_max_speed: float = 1.2
     """Commanded speeds during distillation are capped here (the controller falls more above it) [m/s]."""
     anchor_weight: float = 10.0
     """With ``init = heuristic``: weight of the squared distance [1/rad^2] between the policy's joint offsets and

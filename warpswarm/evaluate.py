@@ -103,7 +103,7 @@ def _aggregate(per_seed: list[dict]) -> dict:
 
 
 def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: str | None = None,
-             loco: str | None = None, seeds: int = 1, seconds: float | None = None, device: str | None = None,
+             loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
              seed: int = 0, progress: bool = True) -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
 
@@ -135,7 +135,7 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         from warpswarm.checkpoints import load_loco_policy, load_nav_policy
 
         nav_policy = load_nav_policy(policy) if policy is not None else None
-        loco_policy = load_loco_policy(loco) if loco is not None else None
+        loco_policy = load_loco_policy(loco) if loco not in (None, "none") else None
     except (CheckpointNotFoundError, FileNotFoundError) as e:
         raise EvalError(str(e)) from e
     horizon = float(seconds) if seconds is not None else scene.horizon
@@ -230,7 +230,8 @@ def main(argv: list[str] | None = None) -> int:
     method = parser.add_mutually_exclusive_group()
     method.add_argument("--policy", default=None, help="navigation checkpoint")
     method.add_argument("--controller", default=None, help="baseline: straight, flocking or depth_bins")
-    parser.add_argument("--loco", default=None, help="locomotion checkpoint (default: robots hold the stance)")
+    parser.add_argument("--loco", default="default",
+                        help="locomotion checkpoint (default: the committed trained policy; none: robots hold the stance)")
     parser.add_argument("--seeds", type=int, default=1, help="independent episodes (environments of one world)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the spawn sampler")
     parser.add_argument("--seconds", type=float, default=None, help="horizon [s] (default: the scene's)")

@@ -154,6 +154,11 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     report = {"checkpoint": str(ckpt), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
               "seconds": seconds, **{"results": metrics["results"]}}
     tmp = out / "loco_eval.json.tmp"
+    # a condition where every robot fell has no tracking samples: null in the JSON, not NaN
+    for r in report["results"].values():
+        for k, v in r.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                r[k] = None
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, out / "loco_eval.json")
     plot_tracking(metrics, out / "loco_tracking.png")
