@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     method.add_argument("--policy", default=None, help="navigation checkpoint")
     method.add_argument("--controller", default=None, help="baseline: straight, flocking or depth_bins")
     parser.add_argument("--loco", default="default",
-                        help="locomotion checkpoint (default: the committed trained policy; none: robots hold the stance)")
+                        help="locomotion checkpoint (default: the committed policy; none: robots hold the stance)")
     parser.add_argument("--seeds", type=int, default=1, help="independent episodes (environments of one world)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the spawn sampler")
     parser.add_argument("--seconds", type=float, default=None, help="horizon [s] (default: the scene's)")
