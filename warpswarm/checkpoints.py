@@ -13,6 +13,17 @@ DEFAULT_LOCO_CHECKPOINT = Path(__file__).parent / "assets" / "policies" / "loco_
 """The committed trained locomotion policy (README: how it was trained and how it walks)."""
 
 
+DEFAULT_NAV_CHECKPOINT = Path(__file__).parent / "assets" / "policies" / "nav_go2.pt"
+"""The committed trained navigation policy (README: how it was trained and what it reaches)."""
+
+
+def resolve_nav_checkpoint(path: str | Path | None) -> Path:
+    """``None`` or ``"default"`` -> :data:`DEFAULT_NAV_CHECKPOINT`; anything else as a path."""
+    if path is None or str(path) == "default":
+        return DEFAULT_NAV_CHECKPOINT
+    return Path(path)
+
+
 def resolve_loco_checkpoint(path: str | Path | None) -> Path:
     """``None`` or ``"default"`` -> :data:`DEFAULT_LOCO_CHECKPOINT`; anything else as a path."""
     if path is None or str(path) == "default":
@@ -41,10 +52,11 @@ def load_loco_policy(path: str | Path | None = None):
     return policy.eval()
 
 
-def load_nav_policy(path: str | Path):
-    """A :class:`warpswarm.policies.NavPolicy` in eval mode from a navigation checkpoint."""
+def load_nav_policy(path: str | Path | None = None):
+    """A :class:`warpswarm.policies.NavPolicy` in eval mode from a navigation checkpoint (``None`` / ``"default"``:
+    the committed one)."""
     from warpswarm.policies import NavPolicy
 
     policy = NavPolicy()
-    policy.load_state_dict(_state_dict(path, "nav"))
+    policy.load_state_dict(_state_dict(resolve_nav_checkpoint(path), "nav"))
     return policy.eval()

@@ -228,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scene", required=True, help="scene name (python -m warpswarm.scenes list) or .usda path")
     parser.add_argument("--n", type=int, default=None, help="robots per episode (default: the scene's default)")
     method = parser.add_mutually_exclusive_group()
-    method.add_argument("--policy", default=None, help="navigation checkpoint")
+    method.add_argument("--policy", default=None,
+                        help="navigation checkpoint (default, without --controller: the committed policy)")
     method.add_argument("--controller", default=None, help="baseline: straight, flocking or depth_bins")
     parser.add_argument("--loco", default="default",
                         help="locomotion checkpoint (default: the committed policy; none: robots hold the stance)")
@@ -254,7 +255,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
     try:
-        result = evaluate(args.scene, n, policy=args.policy, controller=args.controller, loco=args.loco,
+        policy = args.policy if (args.policy is not None or args.controller is not None) else "default"
+        result = evaluate(args.scene, n, policy=policy, controller=args.controller, loco=args.loco,
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
                           progress=not args.no_progress)
     except EvalError as e:

@@ -1,0 +1,43 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Learning-curve plots and the committed default policies."""
+
+import json
+
+import pytest
+
+
+def test_learning_curve_from_a_metrics_file(tmp_path):
+    from warpswarm.plots import learning_curve, main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    rows = [{"step": i + 1, "time": 100.0 + 0.5 * i, "loss/total": 2.0 / (i + 1), "loss/velocity": 1.0 / (i + 1),
+             "rate/success": i / 50, "perf/robot_steps_per_s": 1000.0} for i in range(50)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"step": 51, "ti')
+    out = learning_curve(run, tmp_path / "curve.png", window=5)
+    assert out.stat().st_size > 10_000
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "metrics.jsonl").write_text("")
+    assert main([str(empty), "--out", str(tmp_path / "x.png")]) == 2
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_committed_policies_load():
+    import torch
+
+    from warpswarm.checkpoints import load_loco_policy, load_nav_policy
+    from warpswarm.policies import LOCO_OBS_DIM
+
+    loco = load_loco_policy()
+    assert loco(torch.zeros(3, LOCO_OBS_DIM)).shape == (3, 12)
+    nav = load_nav_policy("default")
+    assert sum(p.numel() for p in nav.parameters()) > 100_000
+
+
+def test_missing_default_style_checkpoint_fails_clearly(tmp_path):
+    from warpswarm.checkpoints import load_nav_policy
+    from warpswarm.runs import CheckpointNotFoundError
+
+    with pytest.raises(CheckpointNotFoundError):
+        load_nav_policy(tmp_path / "nope.pt")

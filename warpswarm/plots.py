@@ -1,0 +1,90 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Learning curves of a training run: ``python -m warpswarm.plots runs/NAME --out curve.png [--title ...]``.
+
+Reads ``metrics.jsonl`` (written every optimisation step by both trainers) and draws every ``loss/*`` term and every
+``rate/*`` against robot-steps (the ``perf/robot_steps_per_s`` figure times each step's wall-clock, summed) and
+against wall-clock, smoothed over a moving window.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from warpswarm.runs import METRICS_FILE, read_metrics
+
+
+def _smooth(y: np.ndarray, k: int) -> np.ndarray:
+    if k <= 1 or len(y) < k:
+        return y
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    head = c[1:k] / np.arange(1, k)
+    return np.concatenate([head, (c[k:] - c[:-k]) / k])
+
+
+def learning_curve(run: str | Path, out: str | Path, *, title: str | None = None, window: int = 20) -> Path:
+    """Write the learning-curve PNG of a run folder (or a ``metrics.jsonl`` path); returns the PNG path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(run)
+    rows = read_metrics(path / METRICS_FILE if path.is_dir() else path)
+    if len(rows) < 2:
+        raise ValueError(f"{path}: fewer than two logged steps")
+    t = np.array([r["time"] for r in rows])
+    wall = t - t[0]
+    dt = np.diff(t, prepend=t[0] - (t[1] - t[0]))
+    rate = np.array([r.get("perf/robot_steps_per_s", 0.0) for r in rows])
+    samples = np.cumsum(rate * dt)
+    losses = sorted(k for k in rows[0] if k.startswith("loss/") and k != "loss/total")
+    rates = sorted(k for k in rows[0] if k.startswith("rate/") and "nan" not in k)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7))
+    for col, (x, xlabel) in enumerate(((samples, "robot-steps"), (wall, "wall-clock [s]"))):
+        ax = axes[0, col]
+        for k in losses + ["loss/total"]:
+            y = np.array([r.get(k, np.nan) for r in rows], dtype=float)
+            ax.plot(x, _smooth(y, window), label=k[5:], lw=2 if k == "loss/total" else 1)
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("loss (moving mean)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        ax = axes[1, col]
+        for k in rates:
+            y = np.array([r.get(k, np.nan) for r in rows], dtype=float)
+            ax.plot(x, _smooth(y, window), label=k[5:])
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("share of robots per update (moving mean)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title or str(path))
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m warpswarm.plots", description=__doc__.splitlines()[0])
+    parser.add_argument("run", help="run folder (runs/NAME) or a metrics.jsonl file")
+    parser.add_argument("--out", required=True, help="PNG to write")
+    parser.add_argument("--title", default=None)
+    parser.add_argument("--window", type=int, default=20, help="moving-mean window [steps]")
+    args = parser.parse_args(argv)
+    try:
+        print(learning_curve(args.run, args.out, title=args.title, window=args.window))
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
