@@ -444,9 +444,18 @@ def test_resample():
     blocked[0] = ep.spawn_xy[2] + 0.1  # robot 0 walked next to robot 2's start
     moved = gap.resample(ep, [2], np.random.default_rng(0), blocked)
     assert moved.slot[2] == ep.slot[0]  # robot 0's own point is the free one
+    # every point taken (robots standing on the starts, as in a full position exchange): the reset robots go to
+    # distinct spawn points instead of failing the episode
     crowd = np.concatenate([ep.spawn_xy, [[50.0, 50.0]]])  # not one row per robot: every point is taken
-    with pytest.raises(SceneError, match="has 0 free points for 2 robots"):
-        gap.resample(ep, [1, 2], np.random.default_rng(0), crowd)
+    packed = gap.resample(ep, [1, 2], np.random.default_rng(0), crowd)
+    points = gap.spawns[ep.group[1]].area.array
+    assert packed.slot[1] != packed.slot[2]
+    np.testing.assert_allclose(packed.spawn_xy[[1, 2]], points[packed.slot[[1, 2]]])
+    swap = load_scene(find_scene("position_exchange"))
+    full = swap.sample_episode(16, np.random.default_rng(1))
+    standing = np.concatenate([full.spawn_xy, full.spawn_xy])
+    again = swap.resample(full, np.arange(16), np.random.default_rng(1), standing)
+    assert np.isfinite(again.spawn_xy).all() and swap.in_goal(again.goal_xy, again.group).all()
 
 
 def test_in_goal_vectorised():

@@ -387,6 +387,33 @@ def sample_episode(scene: Scene, n_robots: int, rng: np.random.Generator) -> Epi
                    target_fixed=target_fixed, target_dir=target_dir)
 
 
+def _least_crowded(scene: Scene, group: int, count: int, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` spawn points of a region chosen greedily, each the one farthest from every occupied (and already
+    chosen) position, among the points clear of static obstacles; (xy [k, 2], slot [k])."""
+    spawn = scene.spawns[group]
+    pointset = isinstance(spawn.area, PointSet)
+    pts = spawn.area.array if pointset else scene._spawn_sites[spawn.name]
+    d, _ = scene._geometry.clearance(pts, SPAWN_CLEARANCE + 0.01)
+    cand = np.flatnonzero(d >= SPAWN_CLEARANCE)
+    if len(cand) == 0:
+        cand = np.arange(len(pts))
+    taken = [np.asarray(occupied, dtype=np.float64).reshape(-1, 2)]
+    chosen = []
+    for _ in range(count):
+        others = np.concatenate(taken)
+        if len(others):
+            dist = np.linalg.norm(pts[cand][:, None, :] - others[None, :, :], axis=-1).min(axis=1)
+        else:
+            dist = np.zeros(len(cand))
+        if len(cand) > len(chosen):
+            dist[np.isin(cand, chosen)] = -1.0  # distinct points while there are any
+        best = int(cand[int(np.argmax(dist))])
+        chosen.append(best)
+        taken.append(pts[best][None])
+    chosen = np.asarray(chosen, dtype=np.int64)
+    return pts[chosen].copy(), (chosen if pointset else np.full(count, -1, dtype=np.int64))
+
+
 def resample(scene: Scene, episode: Episode, indices: np.ndarray, rng: np.random.Generator,
              occupied_xy: np.ndarray) -> Episode:
     """Per-robot reset (see :meth:`Scene.resample`)."""
@@ -406,7 +433,12 @@ def resample(scene: Scene, episode: Episode, indices: np.ndarray, rng: np.random
     for g in np.unique(episode.group[idx]):
         rows = idx[episode.group[idx] == g]
         preferred = slot[rows] if isinstance(scene.spawns[g].area, PointSet) else None
-        xy, new_slot = _spawn_points(scene, int(g), len(rows), rng, occupied, preferred)
+        try:
+            xy, new_slot = _spawn_points(scene, int(g), len(rows), rng, occupied, preferred)
+        except SceneError:
+            # a crowded region (robots still standing on its spawn points): place the reset robots on the points
+            # farthest from everyone rather than fail the episode; the contact solver separates any overlap
+            xy, new_slot = _least_crowded(scene, int(g), len(rows), occupied)
         occupied = np.concatenate([occupied, xy])
         spawn_xy[rows], slot[rows] = xy, new_slot
         goal_xy[rows], target_fixed[rows], target_dir[rows], yaw[rows] = _goal_points(
