@@ -104,7 +104,7 @@ def _aggregate(per_seed: list[dict]) -> dict:
 
 def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: str | None = None,
              loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
-             seed: int = 0, progress: bool = True) -> dict:
+             seed: int = 0, progress: bool = True, max_speed: float | None = None) -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
 
     ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
@@ -147,10 +147,10 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         raise EvalError(str(e)) from e
     method = f"policy:{policy}" if policy else f"controller:{controller or 'straight'}"
     if policy is not None:
-        driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed)
+        driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed, max_speed=max_speed)
     else:
         driver = ControllerDriver(world, make_controller(controller or "straight", world), loco=loco_policy,
-                                  seed=seed)
+                                  seed=seed, max_speed=max_speed)
     t0 = time.perf_counter()
     record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress)
     wall = time.perf_counter() - t0
@@ -167,6 +167,7 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     from warpswarm.bench import device_name
 
     config = {"scene": scene.name, "robots": n, "method": method, "loco": loco, "seeds": seeds, "seed": seed,
+              "max_speed": max_speed,
               "horizon_s": horizon, "device": str(world.device), "card": device_name(str(world.device)),
               "date": time.strftime("%Y-%m-%d"), "wall_s": round(wall, 2),
               "sim_frames_per_s": round(record.n_frames / wall, 1) if wall > 0 else None}

@@ -1,0 +1,121 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The paper's evaluation experiments as one script: ``python benchmarks/experiments.py EXPERIMENT [--methods ...]``.
+
+Each (experiment, setting, method) runs ``warpswarm.evaluate.evaluate`` once and writes
+``results/<experiment>/<setting>_<method>.json`` and ``.png``; then ``results/<experiment>/table.md`` is rebuilt
+from every JSON in that folder (so partial runs add up). Experiments (paper, Results):
+
+* ``fence``: circular fence, 24 / 48 / 72 / 96 robots, 36 s;
+* ``maze``: maze, 128 / 256 / 384 / 512 robots, 300 s;
+* ``gap``: five robots in line through a gap of 1.0 -> 0.5 m;
+* ``speed``: circular fence, 24 robots, commanded (maximum) speed 0.75 -> 1.5 m/s.
+
+Methods: ``ours`` (the committed navigation policy, or ``--policy CKPT``), ``straight``, ``flocking``,
+``depth_bins``, and ``single`` (``--single CKPT``: a policy trained with one robot per environment). All drive the
+committed locomotion policy. ``--settings`` picks a subset (e.g. ``--settings 24 48``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+EXPERIMENTS = {
+    "fence": [("24", "circular_fence", 24, None), ("48", "circular_fence", 48, None),
+              ("72", "circular_fence", 72, None), ("96", "circular_fence", 96, None)],
+    "maze": [(str(n), "maze", n, None) for n in (128, 256, 384, 512)],
+    "gap": [(f"{w:.1f}", f"gap_{w:.1f}", 5, None) for w in (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)],
+    "speed": [(f"{v:.2f}", "circular_fence", 24, v) for v in (0.75, 1.0, 1.25, 1.5)],
+}
+COLUMNS = [("outcomes", "success / timeout / turnover"), ("time_to_50_s_mean", "t50 [s]"),
+           ("time_to_100_s_mean", "t100 [s]"), ("robot_collisions_mean", "robot contacts"),
+           ("min_robot_distance_m_mean", "min robot dist [m]"),
+           ("min_obstacle_distance_m_mean", "min obstacle dist [m]"),
+           ("mean_speed_mps_mean", "mean speed [m/s]"), ("right_pass_share_mean", "right passes")]
+
+
+def _fmt(key: str, value) -> str:
+    if value is None:
+        return "—"
+    if key == "outcomes":
+        return f"{value['success']} / {value['timeout']} / {value['turnover']}"
+    if isinstance(value, float):
+        return f"{value:.2f}"
+    return str(value)
+
+
+def write_table(folder: Path) -> Path:
+    """``table.md`` of every result JSON in ``folder`` (rows: setting, method)."""
+    rows = []
+    for path in sorted(folder.glob("*.json")):
+        d = json.loads(path.read_text())
+        setting, method = path.stem.split("_", 1)
+        rows.append((setting, method, d))
+    lines = ["| setting | method | robots | " + " | ".join(c[1] for c in COLUMNS) + " |",
+             "| --- | --- | --- | " + " | ".join("---" for _ in COLUMNS) + " |"]
+    for setting, method, d in sorted(rows, key=lambda r: (float(r[0]), r[1])):
+        a = d["aggregate"]
+        cells = [_fmt(k, a.get(k)) for k, _ in COLUMNS]
+        lines.append(f"| {setting} | {method} | {int(a['robots_mean'])} | " + " | ".join(cells) + " |")
+    out = folder / "table.md"
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="benchmarks/experiments.py", description=__doc__.splitlines()[0])
+    parser.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    parser.add_argument("--methods", nargs="+", default=["ours", "straight"])
+    parser.add_argument("--settings", nargs="+", default=None)
+    parser.add_argument("--policy", default="default", help="navigation checkpoint of 'ours'")
+    parser.add_argument("--single", default=None, help="navigation checkpoint of the single-agent baseline")
+    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--out", default=str(ROOT / "results"))
+    args = parser.parse_args(argv)
+
+    import warp as wp
+
+    wp.config.quiet = True
+    from warpswarm.evaluate import EvalError, evaluate, plot_evaluation
+
+    folder = Path(args.out) / args.experiment
+    folder.mkdir(parents=True, exist_ok=True)
+    for setting, scene, n, speed in EXPERIMENTS[args.experiment]:
+        if args.settings and setting not in args.settings:
+            continue
+        for method in args.methods:
+            kw: dict = {"controller": method} if method in ("straight", "flocking", "depth_bins") else {}
+            if method == "ours":
+                kw["policy"] = args.policy
+            elif method == "single":
+                if not args.single:
+                    print("error: method 'single' needs --single CKPT", file=sys.stderr)
+                    return 2
+                kw["policy"] = args.single
+            elif not kw:
+                print(f"error: unknown method {method!r}", file=sys.stderr)
+                return 2
+            try:
+                result = evaluate(scene, n, seeds=args.seeds, device=args.device, progress=False,
+                                  max_speed=speed, **kw)
+            except EvalError as e:
+                print(f"error: {e}", file=sys.stderr)
+                return 2
+            stem = folder / f"{setting}_{method}"
+            tmp = stem.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps({k: v for k, v in result.items() if k != "traces"}, indent=1) + "\n")
+            tmp.replace(stem.with_suffix(".json"))
+            plot_evaluation(result, stem.with_suffix(".png"))
+            a = result["aggregate"]
+            print(f"{args.experiment} {setting} {method}: {a['outcomes']}", flush=True)
+    print(write_table(folder))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
