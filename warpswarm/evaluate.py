@@ -104,7 +104,8 @@ def _aggregate(per_seed: list[dict]) -> dict:
 
 def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: str | None = None,
              loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
-             seed: int = 0, progress: bool = True, max_speed: float | None = None) -> dict:
+             seed: int = 0, progress: bool = True, max_speed: float | None = None,
+             supersample: int | None = None) -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
 
     ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
@@ -147,7 +148,15 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         raise EvalError(str(e)) from e
     method = f"policy:{policy}" if policy else f"controller:{controller or 'straight'}"
     if policy is not None:
-        driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed, max_speed=max_speed)
+        sensor = None
+        if supersample is not None:
+            import dataclasses
+
+            from warpswarm.camera import POLICY_CAMERA
+            from warpswarm.rollout import make_sensor
+
+            sensor = make_sensor(world, dataclasses.replace(POLICY_CAMERA, supersample=int(supersample)))
+        driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed, max_speed=max_speed, sensor=sensor)
     else:
         driver = ControllerDriver(world, make_controller(controller or "straight", world), loco=loco_policy,
                                   seed=seed, max_speed=max_speed)
@@ -235,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--loco", default="default",
                         help="locomotion checkpoint (default: the committed policy; none: robots hold the stance)")
     parser.add_argument("--seeds", type=int, default=1, help="independent episodes (environments of one world)")
+    parser.add_argument("--camera-supersample", type=int, default=None,
+                        help="rays per pixel side of the policy's camera (default: POLICY_CAMERA's 4)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the spawn sampler")
     parser.add_argument("--seconds", type=float, default=None, help="horizon [s] (default: the scene's)")
     parser.add_argument("--json", required=True, help="summary JSON output")
@@ -259,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         policy = args.policy if (args.policy is not None or args.controller is not None) else "default"
         result = evaluate(args.scene, n, policy=policy, controller=args.controller, loco=args.loco,
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, supersample=args.camera_supersample)
     except EvalError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
