@@ -106,11 +106,11 @@ def main(argv=None) -> int:
             except EvalError as e:
                 print(f"error: {e}", file=sys.stderr)
                 return 2
-            stem = folder / f"{setting}_{method}"
-            tmp = stem.with_suffix(".json.tmp")
+            stem = f"{setting}_{method}"  # settings like "0.5" hold a dot: build the names, not with_suffix
+            tmp = folder / f"{stem}.json.tmp"
             tmp.write_text(json.dumps({k: v for k, v in result.items() if k != "traces"}, indent=1) + "\n")
-            tmp.replace(stem.with_suffix(".json"))
-            plot_evaluation(result, stem.with_suffix(".png"))
+            tmp.replace(folder / f"{stem}.json")
+            plot_evaluation(result, folder / f"{stem}.png")
             a = result["aggregate"]
             print(f"{args.experiment} {setting} {method}: {a['outcomes']}", flush=True)
     print(write_table(folder))
