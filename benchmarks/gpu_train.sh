@@ -19,16 +19,19 @@ copy_run() {  # the small files of a run: config, logs, metrics, latest checkpoi
   [ -f "runs/$1/checkpoints/latest.pt" ] && cp "runs/$1/checkpoints/latest.pt" "$OUT/$1/latest.pt"
   return 0
 }
+train() {  # train() KIND RUN [ARGS]: train/KIND.py on cuda:0 for $budget s, resuming RUN when it exists
+  local kind=$1 run=$2; shift 2
+  local res=""; [ -f "runs/$run/checkpoints/latest.pt" ] && res="--resume"
+  # date stamps around the training process: the wall-clock of this call's share of the run
+  date +%s.%N > "$OUT/${kind}_start.txt"
+  timeout "$budget" python3 "train/$kind.py" --run-name "$run" --sim.device cuda:0 $res "$@" > "$OUT/${kind}_train.log" 2>&1
+  echo "rc $?" >> "$OUT/${kind}_train.log"
+  date +%s.%N > "$OUT/${kind}_end.txt"
+  tail -c 3000 "$OUT/${kind}_train.log"
+  copy_run "$run"
+}
 case "$what" in
-  loco)
-    res=""; [ -f runs/loco_go2/checkpoints/latest.pt ] && res="--resume"
-    # date stamps around the training process: the wall-clock of this call's share of the run
-    date +%s.%N > "$OUT/loco_start.txt"
-    timeout "$budget" python3 train/loco.py --run-name loco_go2 --sim.device cuda:0 $res "$@" > "$OUT/loco_train.log" 2>&1
-    echo "rc $?" >> "$OUT/loco_train.log"
-    date +%s.%N > "$OUT/loco_end.txt"
-    tail -c 3000 "$OUT/loco_train.log"
-    copy_run loco_go2 ;;
+  loco) train loco loco_go2 "$@" ;;
   loco-eval)
     timeout "$budget" python3 train/loco.py --eval runs/loco_go2/checkpoints/latest.pt --sim.device cuda:0 \
       --eval-out "$OUT/loco_eval" > "$OUT/loco_eval.log" 2>&1
@@ -44,13 +47,6 @@ json.dump(m['results'], open('$OUT/loco_eval_distilled_forward.json', 'w'), inde
 print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'].items()})
 " 2>&1 | tail -3
     fi ;;
-  nav)
-    res=""; [ -f runs/nav_go2/checkpoints/latest.pt ] && res="--resume"
-    date +%s.%N > "$OUT/nav_start.txt"
-    timeout "$budget" python3 train/nav.py --run-name nav_go2 --sim.device cuda:0 $res "$@" > "$OUT/nav_train.log" 2>&1
-    echo "rc $?" >> "$OUT/nav_train.log"
-    date +%s.%N > "$OUT/nav_end.txt"
-    tail -c 3000 "$OUT/nav_train.log"
-    copy_run nav_go2 ;;
+  nav) train nav nav_go2 "$@" ;;
 esac
 ls -la "$OUT"
