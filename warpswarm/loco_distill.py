@@ -15,9 +15,6 @@ from __future__ import annotations
 import time
 
 import torch
-import warp as wp
-
-from warpswarm.world import CONTROL_DT
 
 
 def controller_targets(trainer, controller) -> torch.Tensor:
@@ -38,7 +35,6 @@ def distill(trainer, iters: int, *, controller=None, lr: float = 1e-3, updates_p
             batch: int = 2048, buffer_size: int = 200_000, progress=None) -> list[dict]:
     """DAgger distillation of ``controller`` into ``trainer.policy`` (module docstring); returns per-iteration
     metrics (``distill/mse``, ``distill/beta``, ``rate/fall``)."""
-    from warpswarm.rollout import foot_positions
 
     dev = trainer.device
     ctl = controller or default_controller(dev)
@@ -69,11 +65,7 @@ def distill(trainer, iters: int, *, controller=None, lr: float = 1e-3, updates_p
             lab_buf[idx] = label - stance
             head = (head + k) % buffer_size
             filled = min(buffer_size, filled + k)
-            trainer.world.set_leg_targets(wp.from_torch(q.detach().contiguous()))
-            trainer.world.step()
-            trainer.sim_time += CONTROL_DT
-            events = trainer.gait.advance(CONTROL_DT, trainer.cmd.vel_yaw.norm(dim=-1))
-            trainer.gait.latch_liftoff(foot_positions(trainer.world), events.lifted)
+            trainer.sim_step(q)
         fallen = trainer.end_window()
         mse = 0.0
         for _ in range(updates_per_iter):

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import warp as wp
-from warpswarm_kernels.legs import HIP_ORIGINS
 
 from warpswarm.config import LocoTrainConfig
 from warpswarm.rollout import foot_positions, robot_tensors
@@ -45,10 +44,8 @@ def loss_config(cfg: LocoTrainConfig):
 
 
 def commanded_feet(q_target: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor) -> torch.Tensor:
-    """Foot-sphere centres the joint targets command, placed on the (detached) simulated trunk pose.
-
-    Go2 leg chain (go2.xml): hip about x at the hip origin, thigh about y at (0, +-0.0955, 0), calf about y at
-    (0, 0, -0.213), foot sphere centre at (-0.002, 0, -0.213) in the calf frame.
+    """Foot-sphere centres the joint targets command (:func:`warpswarm.trot.leg_fk`), placed on the (detached)
+    simulated trunk pose.
 
     Args:
         q_target: [..., 12] joint targets [rad].
@@ -58,23 +55,9 @@ def commanded_feet(q_target: torch.Tensor, pos: torch.Tensor, quat: torch.Tensor
         [..., 4, 3] foot positions in the same frame as ``pos`` [m].
     """
     from warpswarm.policies import quat_rotate
+    from warpswarm.trot import leg_fk
 
-    q = q_target.reshape(*q_target.shape[:-1], 4, 3)
-    hip, thigh, calf = q[..., 0], q[..., 1], q[..., 2]
-    side = torch.tensor([1.0, -1.0, 1.0, -1.0], dtype=q.dtype, device=q.device)
-    # foot in the thigh frame: (0,0,-0.213) + Ry(calf) (-0.002, 0, -0.213)
-    cx = -0.002 * torch.cos(calf) - 0.213 * torch.sin(calf)
-    cz = 0.002 * torch.sin(calf) - 0.213 * torch.cos(calf) - 0.213
-    # hip frame: (0, +-0.0955, 0) + Ry(thigh) (cx, 0, cz)
-    hx = cx * torch.cos(thigh) + cz * torch.sin(thigh)
-    hz = -cx * torch.sin(thigh) + cz * torch.cos(thigh)
-    hy = 0.0955 * side.expand_as(hx)
-    # trunk frame: hip origin + Rx(hip) (hx, hy, hz)
-    origin = torch.tensor(HIP_ORIGINS, dtype=q.dtype, device=q.device)[:, :2]
-    tx = origin[:, 0] + hx
-    ty = origin[:, 1] + hy * torch.cos(hip) - hz * torch.sin(hip)
-    tz = hy * torch.sin(hip) + hz * torch.cos(hip)
-    foot_trunk = torch.stack([tx, ty, tz], dim=-1)
+    foot_trunk = leg_fk(q_target)
     quat4 = quat.unsqueeze(-2).expand(*foot_trunk.shape[:-1], 4)
     return pos.unsqueeze(-2) + quat_rotate(quat4, foot_trunk)
 
@@ -242,12 +225,7 @@ class LocoTrainer:
             yaw_ref.append(self.cmd.heading.clone())
             yaw_rate_ref.append(self.cmd.yaw_rate.clone())
             v_ref.append(torch.cat([v_world, torch.zeros_like(v_world[:, :1])], dim=-1))
-            self.world.set_leg_targets(wp.from_torch(q_target.detach().contiguous()))
-            self.world.step()
-            self.sim_time += CONTROL_DT
-            events = self.gait.advance(CONTROL_DT, self.cmd.vel_yaw.norm(dim=-1))
-            feet = foot_positions(self.world)
-            self.gait.latch_liftoff(feet, events.lifted)
+            self.sim_step(q_target)
             r = self.robot
             foot_ref.append(self.gait.swing_reference(hip_positions(r.pos, r.quat), r.lin_vel, v_world))
             # the swing mask of the same instant as the reference (after the clock advanced): a foot that has just
@@ -260,6 +238,15 @@ class LocoTrainer:
                       yaw_ref=torch.stack(yaw_ref), yaw_rate_ref=torch.stack(yaw_rate_ref),
                       obs=torch.stack(observations))
         return torch.stack(targets), window
+
+    def sim_step(self, q_target: torch.Tensor) -> None:
+        """Apply joint targets, step the simulation one control frame, advance the clock and the gait (frequencies
+        following the commanded speeds) and latch the lift-off points of feet that entered swing."""
+        self.world.set_leg_targets(wp.from_torch(q_target.detach().contiguous()))
+        self.world.step()
+        self.sim_time += CONTROL_DT
+        events = self.gait.advance(CONTROL_DT, self.cmd.vel_yaw.norm(dim=-1))
+        self.gait.latch_liftoff(foot_positions(self.world), events.lifted)
 
     def train_step(self) -> dict[str, float]:
         """One optimisation step; returns the metrics of this step."""
@@ -459,6 +446,7 @@ def load_trainer_extra_state(tr: LocoTrainer, extra: dict) -> None:
 def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     """``--init heuristic``: distil the trot controller into the policy (commands capped at
     ``distill_max_speed``), log it to ``distill.jsonl`` and save ``distilled.pt`` in the run folder."""
+    import dataclasses
     import json
     import os
 
@@ -467,7 +455,7 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     cfg = trainer.cfg
     lo, hi = cfg.max_speed_range
     cap = cfg.distill_max_speed
-    trainer.cfg = dataclasses_replace(cfg, max_speed_range=(min(lo, cap), min(hi, cap)))
+    trainer.cfg = dataclasses.replace(cfg, max_speed_range=(min(lo, cap), min(hi, cap)))
     trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))
     bar = run.progress(iters, desc="distil")
     log_path = run.path / "distill.jsonl"
@@ -486,12 +474,6 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     tmp = run.path / "distilled.pt.tmp"
     torch.save({"model": trainer.policy.state_dict()}, tmp)
     os.replace(tmp, run.path / "distilled.pt")
-
-
-def dataclasses_replace(obj, **changes):
-    import dataclasses
-
-    return dataclasses.replace(obj, **changes)
 
 
 def resolve_device(name: str) -> str:
