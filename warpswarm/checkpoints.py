@@ -17,17 +17,11 @@ DEFAULT_NAV_CHECKPOINT = Path(__file__).parent / "assets" / "policies" / "nav_go
 """The committed trained navigation policy (README: how it was trained and what it reaches)."""
 
 
-def resolve_nav_checkpoint(path: str | Path | None) -> Path:
-    """``None`` or ``"default"`` -> :data:`DEFAULT_NAV_CHECKPOINT`; anything else as a path."""
+def resolve_checkpoint(path: str | Path | None, default: Path) -> Path:
+    """``None`` or ``"default"`` -> ``default`` (:data:`DEFAULT_LOCO_CHECKPOINT`, :data:`DEFAULT_NAV_CHECKPOINT`);
+    anything else as a path."""
     if path is None or str(path) == "default":
-        return DEFAULT_NAV_CHECKPOINT
-    return Path(path)
-
-
-def resolve_loco_checkpoint(path: str | Path | None) -> Path:
-    """``None`` or ``"default"`` -> :data:`DEFAULT_LOCO_CHECKPOINT`; anything else as a path."""
-    if path is None or str(path) == "default":
-        return DEFAULT_LOCO_CHECKPOINT
+        return default
     return Path(path)
 
 
@@ -48,7 +42,7 @@ def load_loco_policy(path: str | Path | None = None):
     from warpswarm.policies import LocoPolicy
 
     policy = LocoPolicy()
-    policy.load_state_dict(_state_dict(resolve_loco_checkpoint(path), "loco"))
+    policy.load_state_dict(_state_dict(resolve_checkpoint(path, DEFAULT_LOCO_CHECKPOINT), "loco"))
     return policy.eval()
 
 
@@ -58,5 +52,5 @@ def load_nav_policy(path: str | Path | None = None):
     from warpswarm.policies import NavPolicy
 
     policy = NavPolicy()
-    policy.load_state_dict(_state_dict(resolve_nav_checkpoint(path), "nav"))
+    policy.load_state_dict(_state_dict(resolve_checkpoint(path, DEFAULT_NAV_CHECKPOINT), "nav"))
     return policy.eval()

@@ -144,6 +144,7 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
 
     from warpswarm.bench import device_name
     from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.metrics import _finite_or_none
 
     policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written
     if device == "cpu":
@@ -151,14 +152,13 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     metrics = evaluate_policy(policy, robots=robots, seconds=seconds, device=device)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # a condition where every robot fell has no tracking samples: null in the JSON, not NaN (a copy: the printout
+    # below formats the floats)
+    results = {key: {k: _finite_or_none(v) if isinstance(v, float) else v for k, v in r.items()}
+               for key, r in metrics["results"].items()}
     report = {"checkpoint": str(ckpt), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
-              "seconds": seconds, **{"results": metrics["results"]}}
+              "seconds": seconds, "results": results}
     tmp = out / "loco_eval.json.tmp"
-    # a condition where every robot fell has no tracking samples: null in the JSON, not NaN
-    for r in report["results"].values():
-        for k, v in r.items():
-            if isinstance(v, float) and not math.isfinite(v):
-                r[k] = None
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, out / "loco_eval.json")
     plot_tracking(metrics, out / "loco_tracking.png")
