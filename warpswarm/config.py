@@ -89,9 +89,31 @@ class SimConfig:
     """MuJoCo-Warp contact buffer per robot [-]; Newton's automatic estimate overflowed in big worlds (NOTES.md)."""
     njmax_per_robot: int = 216
     """MuJoCo-Warp constraint-row buffer per robot [-] (NOTES.md)."""
+    iterations: int | None = None
+    """Cap on the constraint solver's iterations per physics step [-]; ``None`` keeps MuJoCo's 100."""
+    ls_iterations: int | None = None
+    """Cap on the solver's line-search iterations [-]; ``None`` keeps MuJoCo's 50."""
+    tolerance: float | None = None
+    """Constraint solver convergence tolerance [-]; ``None`` keeps MuJoCo's 1e-8."""
 
     def __post_init__(self) -> None:
         _check_positive(self, "control_hz", "substeps", "contact_gap", "nconmax_per_robot", "njmax_per_robot")
+        for name in ("iterations", "ls_iterations", "tolerance"):
+            if getattr(self, name) is not None:
+                _check_positive(self, name)
+
+    def world_kwargs(self) -> dict:
+        """Keyword arguments of :class:`warpswarm.world.SwarmWorld` taken from these settings."""
+        return {
+            "substeps": self.substeps,
+            "contact_gap": self.contact_gap,
+            "solver": None if self.constraint_solver == "auto" else self.constraint_solver,
+            "iterations": self.iterations,
+            "ls_iterations": self.ls_iterations,
+            "tolerance": self.tolerance,
+            "nconmax_per_robot": self.nconmax_per_robot,
+            "njmax_per_robot": self.njmax_per_robot,
+        }
 
     @property
     def control_dt(self) -> float:

@@ -108,9 +108,7 @@ class LocoTrainer:
 
         self.cfg = cfg
         self.world = SwarmWorld(None, n_envs=cfg.envs, robots_per_env=cfg.robots_per_env, device=device,
-                                grid_spacing=3.0, seed=cfg.seed, substeps=cfg.sim.substeps,
-                                solver=None if cfg.sim.constraint_solver == "auto" else cfg.sim.constraint_solver,
-                                contact_gap=cfg.sim.contact_gap)
+                                grid_spacing=3.0, seed=cfg.seed, **cfg.sim.world_kwargs())
         self.device = torch.device(wp.device_to_torch(self.world.device))
         n = self.world.n_robots
         self.n = n

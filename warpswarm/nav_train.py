@@ -66,9 +66,7 @@ class NavTrainer:
 
         self.cfg = cfg
         self.world = SwarmWorld(scenes, n_envs=len(scenes), robots_per_env=cfg.robots_per_env, device=device,
-                                seed=cfg.seed, substeps=cfg.sim.substeps, contact_gap=cfg.sim.contact_gap,
-                                solver=None if cfg.sim.constraint_solver == "auto" else cfg.sim.constraint_solver,
-                                env_offset=env_offset)
+                                seed=cfg.seed, env_offset=env_offset, **cfg.sim.world_kwargs())
         self.world_size = world_size
         # per-environment generators: an environment draws the same robot parameters whichever rank hosts it
         self.env_gens = []

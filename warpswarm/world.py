@@ -188,6 +188,13 @@ class SwarmWorld:
         env_offset: global index of this world's first environment (set by multi-process training).
         solver: MuJoCo constraint solver (``"newton"`` or ``"cg"``); ``None`` picks Newton on the CPU and CG on the
             GPU (the dense Newton solver scales ~cubically with robots in one world on MuJoCo-Warp).
+        iterations, ls_iterations: caps on the constraint solver's iterations and line-search iterations per
+            physics step; ``None`` keeps MuJoCo's defaults (100 and 50). On MuJoCo-Warp a step runs until the
+            tolerance is met or the cap is hit, so the cap bounds the step's cost
+            (``benchmarks/solver_settings.py`` measures speed against falls and realised speed).
+        tolerance: the solver's convergence tolerance; ``None`` keeps MuJoCo's 1e-8.
+        nconmax_per_robot, njmax_per_robot: MuJoCo-Warp contact and constraint-row buffers per robot; Newton's
+            automatic estimate overflowed in big shared worlds (robots fell through the floor).
     """
 
     def __init__(
@@ -205,6 +212,11 @@ class SwarmWorld:
         seed: int = 0,
         solver: str | None = None,
         env_offset: int = 0,
+        iterations: int | None = None,
+        ls_iterations: int | None = None,
+        tolerance: float | None = None,
+        nconmax_per_robot: int = 48,
+        njmax_per_robot: int = 216,
     ):
         import newton
 
@@ -213,6 +225,10 @@ class SwarmWorld:
                              f"robots_per_env={robots_per_env}")
         if substeps < 1:
             raise WorldError(f"substeps must be >= 1, got {substeps}")
+        for name, value in (("iterations", iterations), ("ls_iterations", ls_iterations),
+                            ("tolerance", tolerance)):
+            if value is not None and not value > 0:
+                raise WorldError(f"{name} must be > 0 (or None for MuJoCo's default), got {value}")
         self.device = wp.get_device(device or default_device())
         if backend == "auto":
             backend = "mujoco_cpu" if self.device.is_cpu else "mujoco_warp"
@@ -335,9 +351,12 @@ class SwarmWorld:
                 use_mujoco_cpu=backend == "mujoco_cpu",
                 separate_worlds=layout == "worlds",
                 solver=solver,
-                nconmax=48 * per_world,
-                njmax=216 * per_world,
-                njmax_nnz=216 * per_world * 40,
+                iterations=iterations,
+                ls_iterations=ls_iterations,
+                tolerance=tolerance,
+                nconmax=nconmax_per_robot * per_world,
+                njmax=njmax_per_robot * per_world,
+                njmax_nnz=njmax_per_robot * per_world * 40,
             )
 
         self.state_0 = self.model.state()
