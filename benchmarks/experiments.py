@@ -73,6 +73,7 @@ def main(argv=None) -> int:
     parser.add_argument("--settings", nargs="+", default=None)
     parser.add_argument("--policy", default="default", help="navigation checkpoint of 'ours'")
     parser.add_argument("--single", default=None, help="navigation checkpoint of the single-agent baseline")
+    parser.add_argument("--ppo", default=None, help="rsl-rl checkpoint of the PPO baseline (train/ppo.py)")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--device", default=None)
     parser.add_argument("--out", default=str(ROOT / "results"))
@@ -97,6 +98,11 @@ def main(argv=None) -> int:
                     print("error: method 'single' needs --single CKPT", file=sys.stderr)
                     return 2
                 kw["policy"] = args.single
+            elif method == "ppo":
+                if not args.ppo:
+                    print("error: method 'ppo' needs --ppo CKPT", file=sys.stderr)
+                    return 2
+                kw["ppo"] = args.ppo
             elif not kw:
                 print(f"error: unknown method {method!r}", file=sys.stderr)
                 return 2

@@ -257,8 +257,9 @@ class LocoTrainConfig:
     distillation of the model-based trot controller, :mod:`warpswarm.loco_distill`)."""
     distill_iters: int = 400
     """DAgger iterations (one 20-frame window each) for ``init = heuristic`` [-]."""
-    distill_max_speed: float = 1.2
-    """Commanded speeds during distillation are capped here (the controller falls more above it) [m/s]."""
+    distill_max_speed: float = 1.5
+    """Commanded speeds during distillation are capped here [m/s] (the controller walks up to 1.5 m/s since its
+    stance feedback lead is 0.05 s; with 0.08 s it fell above ~1.2 m/s)."""
     anchor_weight: float = 10.0
     """With ``init = heuristic``: weight of the squared distance [1/rad^2] between the policy's joint offsets and
     the distilled policy's on each window's observations, added to the surrogate loss (a trust region that keeps

@@ -105,7 +105,7 @@ def _aggregate(per_seed: list[dict]) -> dict:
 def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: str | None = None,
              loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
              seed: int = 0, progress: bool = True, max_speed: float | None = None,
-             supersample: int | None = None) -> dict:
+             supersample: int | None = None, ppo: str | None = None) -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
 
     ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
@@ -120,8 +120,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     from warpswarm.scenes import SceneError, find_scene, load_scene
     from warpswarm.world import CONTROL_DT, SwarmWorld, WorldError
 
-    if policy is not None and controller is not None:
-        raise EvalError("give either a navigation policy or a controller, not both")
+    if sum(x is not None for x in (policy, controller, ppo)) > 1:
+        raise EvalError("give one of a navigation policy, a PPO checkpoint or a controller")
     if controller is not None and controller not in CONTROLLERS:
         raise EvalError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
     if seeds < 1 or n < 1:
@@ -137,6 +137,10 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
 
         nav_policy = load_nav_policy(policy) if policy is not None else None
         loco_policy = load_loco_policy(loco) if loco not in (None, "none") else None
+        if ppo is not None:
+            from warpswarm.ppo import load_ppo_actor
+
+            ppo_actor, ppo_config = load_ppo_actor(ppo)
     except (CheckpointNotFoundError, FileNotFoundError) as e:
         raise EvalError(str(e)) from e
     horizon = float(seconds) if seconds is not None else scene.horizon
@@ -146,8 +150,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         world = SwarmWorld(scene, n_envs=seeds, robots_per_env=n, device=device, seed=seed)
     except WorldError as e:
         raise EvalError(str(e)) from e
-    method = f"policy:{policy}" if policy else f"controller:{controller or 'straight'}"
-    if policy is not None:
+    method = f"policy:{policy}" if policy else f"ppo:{ppo}" if ppo else f"controller:{controller or 'straight'}"
+    if policy is not None or ppo is not None:
         sensor = None
         if supersample is not None:
             import dataclasses
@@ -156,7 +160,14 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
             from warpswarm.rollout import make_sensor
 
             sensor = make_sensor(world, dataclasses.replace(POLICY_CAMERA, supersample=int(supersample)))
-        driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed, max_speed=max_speed, sensor=sensor)
+        if ppo is not None:
+            from warpswarm.ppo import PPODriver
+
+            driver = PPODriver.from_config(world, ppo_actor, ppo_config, loco=loco_policy, sensor=sensor, seed=seed,
+                                           max_speed=max_speed)
+        else:
+            driver = PolicyDriver(world, loco=loco_policy, nav=nav_policy, seed=seed, max_speed=max_speed,
+                                  sensor=sensor)
     else:
         driver = ControllerDriver(world, make_controller(controller or "straight", world), loco=loco_policy,
                                   seed=seed, max_speed=max_speed)
@@ -241,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     method.add_argument("--policy", default=None,
                         help="navigation checkpoint (default, without --controller: the committed policy)")
     method.add_argument("--controller", default=None, help="baseline: straight, flocking or depth_bins")
+    method.add_argument("--ppo", default=None,
+                        help="PPO baseline checkpoint (train/ppo.py: runs/NAME/checkpoints/model_latest.pt)")
     parser.add_argument("--loco", default="default",
                         help="locomotion checkpoint (default: the committed policy; none: robots hold the stance)")
     parser.add_argument("--seeds", type=int, default=1, help="independent episodes (environments of one world)")
@@ -267,10 +280,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
     try:
-        policy = args.policy if (args.policy is not None or args.controller is not None) else "default"
+        chosen = args.policy is not None or args.controller is not None or args.ppo is not None
+        policy = args.policy if chosen else "default"
         result = evaluate(args.scene, n, policy=policy, controller=args.controller, loco=args.loco,
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
-                          progress=not args.no_progress, supersample=args.camera_supersample)
+                          progress=not args.no_progress, supersample=args.camera_supersample, ppo=args.ppo)
     except EvalError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
