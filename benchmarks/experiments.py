@@ -8,7 +8,9 @@ from every JSON in that folder (so partial runs add up). Experiments (paper, Res
 * ``fence``: circular fence, 24 / 48 / 72 / 96 robots, 36 s;
 * ``maze``: maze, 128 / 256 / 384 / 512 robots, 300 s;
 * ``gap``: five robots in line through a gap of 1.0 -> 0.5 m;
-* ``speed``: circular fence, 24 robots, commanded (maximum) speed 0.75 -> 1.5 m/s.
+* ``speed``: circular fence, 24 robots, commanded (maximum) speed 0.75 -> 1.5 m/s;
+* ``corner``: three robots through the cornered passage, 30 s (behaviour comparison; trajectories and smoothness:
+  ``benchmarks/behaviour.py``).
 
 Methods: ``ours`` (the committed navigation policy, or ``--policy CKPT``), ``straight``, ``flocking``,
 ``depth_bins``, and ``single`` (``--single CKPT``: a policy trained with one robot per environment). All drive the
@@ -30,6 +32,7 @@ EXPERIMENTS = {
     "maze": [(str(n), "maze", n, None) for n in (128, 256, 384, 512)],
     "gap": [(f"{w:.1f}", f"gap_{w:.1f}", 5, None) for w in (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)],
     "speed": [(f"{v:.2f}", "circular_fence", 24, v) for v in (0.75, 1.0, 1.25, 1.5)],
+    "corner": [("3", "cornered_passage", 3, None)],
 }
 COLUMNS = [("outcomes", "success / timeout / turnover"), ("time_to_50_s_mean", "t50 [s]"),
            ("time_to_100_s_mean", "t100 [s]"), ("robot_collisions_mean", "robot contacts"),
@@ -53,6 +56,8 @@ def write_table(folder: Path) -> Path:
     rows = []
     for path in sorted(folder.glob("*.json")):
         d = json.loads(path.read_text())
+        if "aggregate" not in d:  # not an evaluation result (e.g. corner/behaviour.json of benchmarks/behaviour.py)
+            continue
         setting, method = path.stem.split("_", 1)
         rows.append((setting, method, d))
     lines = ["| setting | method | robots | " + " | ".join(c[1] for c in COLUMNS) + " |",

@@ -439,6 +439,52 @@ def cluttered_room() -> Scene:
         horizon=20.0, target_speed=1.0, max_robots=12, default_robots=6)
 
 
+# --------------------------------------------------------------------------------------------------------------
+# behaviour comparison (Results, Fig. "Behavioral comparison with heuristic and learning-based baselines")
+
+
+CORNER_WIDTH = 1.8  # clear width of the cornered passage [m]
+
+
+def cornered_passage(*, corner_x: float = 6.0, exit_y: float = 5.0, horizon: float = 30.0) -> Scene:
+    """Three robots in file walk an L-shaped walled corridor with a 90 deg left turn to goals past its exit.
+
+    Args:
+        corner_x: centre line of leg B [m] (leg A runs from its back wall at x = -2 m to the corner).
+        exit_y: open end of leg B [m].
+        horizon: episode length [s].
+    """
+    half = 0.5 * CORNER_WIDTH + 0.5 * WALL_THICKNESS  # corridor centre line to wall centre line
+    back = -2.0  # back wall face [m]
+    outer = [(back - 0.5 * WALL_THICKNESS, -half), (corner_x + half, -half), (corner_x + half, exit_y)]
+    inner = [(back - 0.5 * WALL_THICKNESS, half), (corner_x - half, half), (corner_x - half, exit_y)]
+    obstacles = (polyline("Walls/outer", outer, thickness=WALL_THICKNESS)
+                 + polyline("Walls/inner", inner, thickness=WALL_THICKNESS)
+                 + [wall("Walls/back", outer[0], inner[0], thickness=WALL_THICKNESS)])
+    # robot k of the file (k = 0 leads) steers to goal point k: the leader to the far middle point, the others
+    # to the sides, so that a robot that has arrived does not stand in the way of the ones behind it
+    file = ((1.0, 0.0), (-0.2, 0.0), (-1.4, 0.0))
+    goals = ((corner_x, exit_y + 2.2), (corner_x - 1.1, exit_y + 1.0), (corner_x + 1.1, exit_y + 1.0))
+    w = 0.5 * CORNER_WIDTH
+    return Scene(
+        name="cornered_passage",
+        description=f"Cornered passage (paper Results, Fig. behaviour comparison): an L-shaped corridor, "
+                    f"{CORNER_WIDTH:g} m clear width between 1 m high, {WALL_THICKNESS:g} m thick walls, with a "
+                    f"90 deg left turn. Leg A runs along +x from a closed back end at x = {back:g} m to the corner "
+                    f"(centre line y = 0, wall faces y = +-{w:g} m); leg B runs along +y (centre line "
+                    f"x = {corner_x:g} m, wall faces x = {corner_x - w:g} and {corner_x + w:g} m) to its open end at "
+                    f"y = {exit_y:g} m. Three robots stand in file on leg A's centre line at x = 1.0, -0.2, -1.4 m "
+                    f"(1.2 m apart, facing +x); the leader steers to ({goals[0][0]:g}, {goals[0][1]:g}), the second "
+                    f"to ({goals[1][0]:g}, {goals[1][1]:g}), the third to ({goals[2][0]:g}, {goals[2][1]:g}), "
+                    f"1-2.2 m past the exit. Success: within 0.5 m of a goal point. The target direction points "
+                    f"straight at the goal point, across the inner corner, so the inner wall must be followed. "
+                    f"Horizon {horizon:g} s (a 1 m/s walk plus margin).",
+        obstacles=tuple(obstacles),
+        spawns=(SpawnRegion(name="file", area=PointSet(points=file), goal="past_exit", heading="fixed",
+                            heading_yaw=0.0),),
+        goals=(GoalRegion(name="past_exit", area=PointSet(points=goals, radius=0.5)),),
+        horizon=horizon, target_speed=1.0, max_robots=3, default_robots=3)
+
 GAP_WIDTHS = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 SCENES: dict[str, Callable[[], Scene]] = {
@@ -455,6 +501,7 @@ SCENES: dict[str, Callable[[], Scene]] = {
     "bush": bush,
     "pavilion": pavilion,
     "cluttered_room": cluttered_room,
+    "cornered_passage": cornered_passage,
 }
 """Scene name -> builder; every entry is committed as ``scenes/<name>.usda``."""
 

@@ -31,6 +31,8 @@ def _state_dict(path: str | Path, key: str) -> dict:
         raise CheckpointNotFoundError(f"no checkpoint at {p}")
     payload = torch.load(p, map_location="cpu", weights_only=True)
     models = payload.get("models", {})
+    if key == "loco" and not models and "model" in payload:
+        models = {"loco": payload["model"]}  # a run's distilled.pt (train/loco.py --init heuristic)
     if key not in models:
         raise CheckpointNotFoundError(f"checkpoint {p} holds no {key!r} policy (it has {sorted(models)})")
     return models[key]
