@@ -1,0 +1,55 @@
+# SPDX-License-Identifier: Apache-2.0
+"""benchmarks/ppo_compare.py: sample counts and the first sample at which ours reaches PPO's final reward."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("ppo_compare", ROOT / "benchmarks" / "ppo_compare.py")
+pc = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(pc)
+
+
+def test_ours_curve_counts_samples_and_wall_clock():
+    rows = [{"time": 100.0 + 2.0 * i, "loss/total": 1.0 / (i + 1)} for i in range(5)]
+    c = pc.ours_curve(rows, robots=4, steps=80)
+    assert np.allclose(c["samples"], [320, 640, 960, 1280, 1600])
+    assert np.allclose(c["wall_s"], [2, 4, 6, 8, 10])  # the first update's duration taken as the second's
+    assert np.allclose(c["reward"], [-1.0, -0.5, -1 / 3, -0.25, -0.2])
+
+
+def test_compare_finds_first_sample_reaching_ppo_final():
+    ours = {"samples": np.arange(1, 11) * 100.0, "wall_s": np.arange(1, 11) * 1.0,
+            "reward": -np.linspace(2.0, 0.2, 10)}
+    ppo = {"samples": np.arange(1, 21) * 1000.0, "wall_s": np.arange(1, 21) * 3.0, "reward": np.full(20, -1.0)}
+    s = pc.compare(ours, ppo, window=1)
+    assert s["ppo_final_reward"] == -1.0
+    # ours: -2.0, -1.8, ..., first >= -1.0 at index 5 (-1.0)
+    assert s["ours_samples_to_ppo_final"] == 600.0
+    assert s["sample_ratio"] == 600.0 / 20000.0
+    assert not s["goal_sample_ratio_le_0.02"]
+
+
+def test_compare_reports_none_when_never_reached(tmp_path):
+    ours = {"samples": np.array([100.0, 200.0]), "wall_s": np.array([1.0, 2.0]), "reward": np.array([-5.0, -4.0])}
+    ppo = {"samples": np.array([1000.0]), "wall_s": np.array([3.0]), "reward": np.array([-1.0])}
+    s = pc.compare(ours, ppo, window=1)
+    assert s["sample_ratio"] is None and s["ours_samples_to_ppo_final"] is None
+
+
+def test_cli_writes_json_and_png_and_rejects_missing_file(tmp_path):
+    ours = tmp_path / "m.jsonl"
+    ours.write_text("\n".join(json.dumps({"time": float(i), "loss/total": 2.0 - 0.1 * i}) for i in range(10)))
+    ppo = tmp_path / "p.jsonl"
+    ppo.write_text("\n".join(json.dumps({"samples": 100 * (i + 1), "wall_s": i + 1.0, "reward_per_step": -1.5})
+                             for i in range(10)))
+    assert pc.main(["--ours", str(ours), "--ours-robots", "2", "--ppo", str(ppo), "--out",
+                    str(tmp_path / "cmp"), "--window", "1"]) == 0
+    summary = json.loads((tmp_path / "cmp.json").read_text())
+    assert summary["ours_samples_to_ppo_final"] == 6 * 160.0
+    assert (tmp_path / "cmp.png").stat().st_size > 0
+    assert pc.main(["--ours", str(tmp_path / "nope.jsonl"), "--ours-robots", "2", "--ppo", str(ppo),
+                    "--out", str(tmp_path / "x")]) == 2
