@@ -260,10 +260,11 @@ class LocoTrainConfig:
     distill_max_speed: float = 1.5
     """Commanded speeds during distillation are capped here [m/s] (the controller walks up to 1.5 m/s since its
     stance feedback lead is 0.05 s; with 0.08 s it fell above ~1.2 m/s)."""
-    anchor_weight: float = 10.0
+    anchor_weight: float = 100.0
     """With ``init = heuristic``: weight of the squared distance [1/rad^2] between the policy's joint offsets and
     the distilled policy's on each window's observations, added to the surrogate loss (a trust region that keeps
-    the gait the distillation found while the surrogate gradient improves tracking; 0 disables)."""
+    the gait the distillation found while the surrogate gradient improves tracking; 0 disables). At 10 the
+    gradient stage lost the distilled gait's 1.5 m/s and sideways-1 m/s walking within 250 updates (README)."""
     loss: LocoLossConfig = field(default_factory=lambda: LocoLossConfig(angular_velocity=0.01))
     """Loss coefficients: the paper's, except alpha_omega = 0.01 instead of 1. With alpha_omega = 1 the angular-velocity
     term (its gradient acts through ground-reaction-force moments about the trunk, ~300x the leverage of the linear
