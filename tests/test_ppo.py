@@ -184,3 +184,19 @@ def test_bad_requests_fail_clearly(tmp_path, args, message):
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 2 and message in out.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_turnover_costs_the_rest_of_the_episode(trainer, monkeypatch):
+    env = trainer.env
+    assert env.config.ppo.turnover_cost == "remaining"
+    env.episode_length_buf[:] = 100
+    flagged = torch.zeros(N, dtype=torch.bool)
+    flagged[2] = True
+    monkeypatch.setattr(env.world, "turned_over", lambda: flagged.numpy().copy())
+    _, reward, done, extras = _step(env)
+    loss = env.last_step["loss"]
+    assert done[2] and extras["time_outs"][2] == 0.0
+    left = env.max_episode_length - 101
+    assert torch.isclose(reward[2], -loss[2] * (1 + left), rtol=1e-5)
+    others = torch.arange(N) != 2
+    assert torch.allclose(reward[others], -loss[others], rtol=1e-5, atol=1e-6)

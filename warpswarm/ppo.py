@@ -150,6 +150,12 @@ class PPOConfig:
     reward_scale: float = 1.0
     """Factor on the reward handed to rsl-rl (1: exactly minus the navigation loss; the logged reward and loss
     are always unscaled) [-]."""
+    turnover_cost: Literal["none", "remaining"] = "remaining"
+    """What a turnover costs PPO: ``remaining`` charges the step's loss once for every step left to the episode's
+    timeout (falling is then never cheaper than standing there until the timeout), ``none`` only the step's loss.
+    With ``none`` and an all-negative reward, ending the episode early is rewarded, and the first run here
+    (1,000 iterations, position exchange) learned to fall: every training episode and 48 of 48 evaluation robots
+    ended in a turnover. The logged reward stays minus the per-step loss either way."""
 
     def __post_init__(self) -> None:
         for name in ("learning_rate", "desired_kl", "clip_param", "num_learning_epochs", "num_mini_batches",
@@ -434,6 +440,9 @@ class SwarmNavVecEnv(VecEnv):
         turnover = torch.as_tensor(world.turned_over(), device=self.device) & ~success & ~bad
         timeout = (self.episode_length_buf >= self.max_episode_length) & ~success & ~turnover & ~bad
         done = success | turnover | timeout | bad
+        if cfg.ppo.turnover_cost == "remaining":
+            left = (self.max_episode_length - self.episode_length_buf).clamp(min=0).to(scaled.dtype)
+            scaled = torch.where(turnover, scaled - left * loss.detach() * cfg.ppo.reward_scale, scaled)
 
         s = self.stats
         good = ~bad
