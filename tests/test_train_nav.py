@@ -54,3 +54,40 @@ def test_too_many_robots_fails_clearly(tmp_path):
                           "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 2 and "at most" in out.stderr
     assert not (tmp_path / "nav").exists()
+
+
+def test_joint_locomotion_training_updates_both_policies():
+    """--no-freeze-loco (Algorithm 1): every S_l = 20 frames the locomotion policy takes one step through the
+    rigid-body surrogate; the navigation policy still updates; the anchor stays the starting policy."""
+    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.nav_train import NavTrainer, build_scenes
+
+    cfg = NavTrainConfig(envs=1, robots_per_env=4, opt_steps=5, sim_steps_per_opt_step=40, scene="position_exchange",
+                         freeze_loco=False)
+    trainer = NavTrainer(cfg, build_scenes(cfg.scene, cfg.envs), "cpu", loco=load_loco_policy())
+    loco = trainer.joint.policy
+    assert loco is trainer.driver.loco
+    loco_before = [p.detach().clone() for p in loco.parameters()]
+    nav_before = [p.detach().clone() for p in trainer.policy.parameters()]
+    m = trainer.train_step()
+    assert m["loco/updates"] == 2.0 and m["loco/skipped"] == 0.0
+    assert torch.isfinite(torch.tensor([m["loco/total"], m["loco/velocity"], m["loss/total"]])).all()
+    assert all(not torch.equal(p, b) for p, b in zip(loco.parameters(), loco_before))
+    assert any(not torch.equal(p, b) for p, b in zip(trainer.policy.parameters(), nav_before))
+    assert all(torch.equal(p, b) for p, b in zip(trainer.joint.anchor.parameters(), loco_before))
+    objs = trainer.state_objects()
+    assert set(objs["models"]) == {"nav", "loco", "loco_anchor"} and "loco" in objs["optimizers"]
+    # a frozen run keeps the locomotion policy as it was
+    frozen = NavTrainer(NavTrainConfig(envs=1, robots_per_env=4, opt_steps=5, sim_steps_per_opt_step=40,
+                                       scene="position_exchange"), build_scenes(cfg.scene, 1), "cpu",
+                        loco=load_loco_policy())
+    before = [p.detach().clone() for p in frozen.driver.loco.parameters()]
+    assert frozen.joint is None and "loco/updates" not in frozen.train_step()
+    assert all(torch.equal(p, b) for p, b in zip(frozen.driver.loco.parameters(), before))
+
+
+def test_loco_window_must_divide_the_navigation_window():
+    import pytest
+
+    with pytest.raises(ValueError, match="must divide"):
+        NavTrainConfig(sim_steps_per_opt_step=80, loco_sim_steps_per_opt_step=30)

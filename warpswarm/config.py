@@ -165,7 +165,20 @@ class NavTrainConfig:
     grad_decay: float = 0.4
     """Per-second decay of gradients through time, multiplied as grad_decay**dt per step [-] (DiffPhysDrone)."""
     freeze_loco: bool = True
-    """Keep the locomotion policy fixed (loaded from ``loco_checkpoint``) while training navigation."""
+    """Keep the locomotion policy fixed (loaded from ``loco_checkpoint``) while training navigation;
+    ``--no-freeze-loco`` trains it too (Algorithm 1, :mod:`warpswarm.joint_loco`)."""
+    loco_sim_steps_per_opt_step: int = 20
+    """With ``--no-freeze-loco``: control frames per locomotion update (S_l) [-]; must divide
+    ``sim_steps_per_opt_step``."""
+    loco_lr: float = 1e-3
+    """With ``--no-freeze-loco``: locomotion AdamW learning rate at step 0 [-] (Supp. Table 1)."""
+    loco_lr_min: float = 1e-4
+    """With ``--no-freeze-loco``: cosine floor of the locomotion learning rate [-]."""
+    loco_anchor_weight: float = 100.0
+    """With ``--no-freeze-loco``: weight of the squared joint-target distance to the policy the run started from
+    [1/rad^2] (as ``LocoTrainConfig.anchor_weight``; 0 disables)."""
+    loco_loss: LocoLossConfig = field(default_factory=lambda: LocoLossConfig(angular_velocity=0.01))
+    """With ``--no-freeze-loco``: locomotion loss coefficients (the committed policy's: the paper's, α_ω = 0.01)."""
     loco_checkpoint: str | None = "default"
     """Locomotion checkpoint to load: ``default`` = the committed trained policy
     (``warpswarm/assets/policies/loco_go2.pt``), a path, or ``none`` (freshly initialised, robots hold their stance;
@@ -192,6 +205,12 @@ class NavTrainConfig:
             raise ValueError(f"policy_hz ({self.policy_hz}) must divide sim.control_hz ({self.sim.control_hz})")
         if self.sim_steps_per_opt_step % round(ratio):
             raise ValueError("sim_steps_per_opt_step must be a whole number of policy steps")
+        _check_positive(self, "loco_sim_steps_per_opt_step", "loco_lr", "loco_lr_min")
+        if self.sim_steps_per_opt_step % self.loco_sim_steps_per_opt_step:
+            raise ValueError(f"loco_sim_steps_per_opt_step ({self.loco_sim_steps_per_opt_step}) must divide "
+                             f"sim_steps_per_opt_step ({self.sim_steps_per_opt_step})")
+        if self.loco_anchor_weight < 0:
+            raise ValueError(f"loco_anchor_weight must be >= 0, got {self.loco_anchor_weight}")
 
     @property
     def robots(self) -> int:

@@ -4,8 +4,9 @@
 One loop steps the Newton swarm at 60 Hz and the navigation policy at 15 Hz. Navigation losses accumulate over
 ``sim_steps_per_opt_step`` (80) simulation steps and update the policy through the point-mass surrogate pinned to
 the simulated trunk positions; the locomotion policy turns the (detached) navigation commands into joint targets
-and stays frozen (``freeze_loco``). The GRU state and the surrogate graph are cut at every update; robots that
-reach their goal, time out or turn over reset individually with fresh goals.
+and stays frozen (``freeze_loco``), or trains alongside through the rigid-body surrogate every S_l frames
+(``--no-freeze-loco``, :mod:`warpswarm.joint_loco`). The GRU state and the surrogate graph are cut at every
+update; robots that reach their goal, time out or turn over reset individually with fresh goals.
 """
 
 from __future__ import annotations
@@ -90,6 +91,11 @@ class NavTrainer:
         self.driver = PolicyDriver(self.world, loco=loco, nav=self.policy, seed=cfg.seed,
                                    sensor=make_sensor(self.world, cfg.camera))
         self.policy.train()
+        self.joint = None
+        if not cfg.freeze_loco:
+            from warpswarm.joint_loco import JointLocoTraining
+
+            self.joint = JointLocoTraining(self.driver, cfg, world_size)
         self.control_steps = cfg.sim_steps_per_opt_step // NAV_EVERY
         self.surrogate = NavigationSurrogate(num_robots=n, num_control_steps=self.control_steps,
                                              decimation=NAV_EVERY, dt=CONTROL_DT,
@@ -147,8 +153,13 @@ class NavTrainer:
             drv.cmd_yaw_rate = cmd.yaw_rate.detach()
             drv.cmd_heading = cmd.heading.detach()
             for _ in range(NAV_EVERY):
-                drv.locomotion_step()  # the navigation command above stands for this control period
-                world.step()
+                if self.joint is None:
+                    drv.locomotion_step()  # the navigation command above stands for this control period
+                    world.step()
+                else:  # Algorithm 1: locomotion targets with gradient, updated every S_l frames
+                    self.joint.before_step()
+                    world.step()
+                    self.joint.after_step()
                 self.sim_time += CONTROL_DT
                 positions.append(drv.robot.pos.clone())
         window = {"positions": torch.stack(positions), "targets": torch.stack(targets)}
@@ -187,6 +198,8 @@ class NavTrainer:
         if ids.numel():
             self.world.reset_robots(ids.cpu().numpy())
             self.driver.reset(ids.cpu().numpy())
+            if self.joint is not None:
+                self.joint.on_reset(ids)
             self.episode_start[ids] = self.sim_time
             self.draw_robot_parameters(ids)
             self.v_lag[ids] = 0.0
@@ -204,9 +217,17 @@ class NavTrainer:
             "grad_norm": float(grad_norm),
             "lr": self.scheduler.get_last_lr()[0],
         })
+        if self.joint is not None:
+            metrics.update(self.joint.pop_metrics())
         return metrics
 
     def state_objects(self) -> dict:
+        if self.joint is not None:  # the locomotion policy trains too: it, its anchor and its optimiser resume
+            j = self.joint
+            return {"models": {"nav": self.policy, "loco": j.policy, "loco_anchor": j.anchor},
+                    "optimizers": {"nav": self.optimizer, "loco": j.optimizer},
+                    "schedulers": {"nav": self.scheduler, "loco": j.scheduler},
+                    "generators": {"train": self.gen, **{f"env{e}": g for e, g in enumerate(self.env_gens)}}}
         return {"models": {"nav": self.policy}, "optimizers": {"nav": self.optimizer},
                 "schedulers": {"nav": self.scheduler},
                 "generators": {"train": self.gen, **{f"env{e}": g for e, g in enumerate(self.env_gens)}}}
