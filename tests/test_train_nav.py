@@ -90,4 +90,5 @@ def test_loco_window_must_divide_the_navigation_window():
     import pytest
 
     with pytest.raises(ValueError, match="must divide"):
-        NavTrainConfig(sim_steps_per_opt_step=80, loco_sim_steps_per_opt_step=30)
+        NavTrainConfig(sim_steps_per_opt_step=80, loco_sim_steps_per_opt_step=30, freeze_loco=False)
+    NavTrainConfig(sim_steps_per_opt_step=8)  # a frozen locomotion policy has no locomotion window

@@ -168,7 +168,7 @@ class NavTrainConfig:
     """Keep the locomotion policy fixed (loaded from ``loco_checkpoint``) while training navigation;
     ``--no-freeze-loco`` trains it too (Algorithm 1, :mod:`warpswarm.joint_loco`)."""
     loco_sim_steps_per_opt_step: int = 20
-    """With ``--no-freeze-loco``: control frames per locomotion update (S_l) [-]; must divide
+    """With ``--no-freeze-loco``: control frames per locomotion update (S_l) [-]; must then divide
     ``sim_steps_per_opt_step``."""
     loco_lr: float = 1e-3
     """With ``--no-freeze-loco``: locomotion AdamW learning rate at step 0 [-] (Supp. Table 1)."""
@@ -206,7 +206,7 @@ class NavTrainConfig:
         if self.sim_steps_per_opt_step % round(ratio):
             raise ValueError("sim_steps_per_opt_step must be a whole number of policy steps")
         _check_positive(self, "loco_sim_steps_per_opt_step", "loco_lr", "loco_lr_min")
-        if self.sim_steps_per_opt_step % self.loco_sim_steps_per_opt_step:
+        if not self.freeze_loco and self.sim_steps_per_opt_step % self.loco_sim_steps_per_opt_step:
             raise ValueError(f"loco_sim_steps_per_opt_step ({self.loco_sim_steps_per_opt_step}) must divide "
                              f"sim_steps_per_opt_step ({self.sim_steps_per_opt_step})")
         if self.loco_anchor_weight < 0:
