@@ -47,6 +47,37 @@ def scene_obstacles_xy(scene) -> tuple[np.ndarray, np.ndarray]:
     return cyl, np.asarray(boxes).reshape(-1, 5)
 
 
+def environment_generators(seed: int, n_envs: int, env_offset: int = 0) -> list[torch.Generator]:
+    """One CPU generator per environment, seeded by its global index: an environment draws the same robot
+    parameters whichever process hosts it (and whichever trainer: the PPO baseline seeds its own alike)."""
+    gens = []
+    for e in range(n_envs):
+        g = torch.Generator(device="cpu")
+        g.manual_seed(seed * 1_000_003 + env_offset + e)
+        gens.append(g)
+    return gens
+
+
+def draw_robot_parameters(ids: torch.Tensor, *, driver, env_gens: list, robots_per_env: int,
+                          max_speed_range: tuple[float, float], delay: torch.Tensor, alpha: torch.Tensor) -> None:
+    """Per-robot maximum speed (into ``driver.max_speed``), point-mass delay and lag (into ``delay`` / ``alpha``)
+    and gait frequency (into ``driver.gait.freq``), drawn from the generator of each robot's environment."""
+    from warpswarm.bridge import sample_point_mass_response
+
+    device = delay.device
+    lo, hi = max_speed_range
+    f_lo, f_hi = driver.gait.freq_range
+    ids = ids.cpu()
+    for e in torch.unique(ids // robots_per_env).tolist():
+        sel = ids[ids // robots_per_env == e]
+        g = env_gens[e]
+        k = sel.numel()
+        driver.max_speed[sel] = (lo + (hi - lo) * torch.rand(k, generator=g)).to(device)
+        d, a = sample_point_mass_response(k, CONTROL_DT, generator=g)
+        delay[sel], alpha[sel] = d.to(device), a.to(device)
+        driver.gait.freq[sel] = (f_lo + (f_hi - f_lo) * torch.rand(k, generator=g)).to(device)
+
+
 class NavTrainer:
     """Trains :class:`warpswarm.policies.NavPolicy` in shared multi-robot scenes.
 
@@ -60,7 +91,7 @@ class NavTrainer:
 
     def __init__(self, cfg: NavTrainConfig, scenes: list, device: str, loco=None, *, env_offset: int = 0,
                  world_size: int = 1):
-        from warpswarm.bridge import NavigationSurrogate, sample_point_mass_response
+        from warpswarm.bridge import NavigationSurrogate
         from warpswarm.losses import navigation_loss_registry
         from warpswarm.policies import NavPolicy
         from warpswarm.runs import NanGuard
@@ -69,12 +100,7 @@ class NavTrainer:
         self.world = SwarmWorld(scenes, n_envs=len(scenes), robots_per_env=cfg.robots_per_env, device=device,
                                 seed=cfg.seed, env_offset=env_offset, **cfg.sim.world_kwargs())
         self.world_size = world_size
-        # per-environment generators: an environment draws the same robot parameters whichever rank hosts it
-        self.env_gens = []
-        for e in range(len(scenes)):
-            g = torch.Generator(device="cpu")
-            g.manual_seed(cfg.seed * 1_000_003 + env_offset + e)
-            self.env_gens.append(g)
+        self.env_gens = environment_generators(cfg.seed, len(scenes), env_offset)
         self.device = torch.device(wp.device_to_torch(self.world.device))
         n = self.world.n_robots
         self.n = n
@@ -107,7 +133,6 @@ class NavTrainer:
         self.registry = navigation_loss_registry(cfg.loss)
         self.delay = torch.zeros(n, dtype=torch.int32, device=self.device)
         self.alpha = torch.zeros(n, device=self.device)
-        self._sample_response = sample_point_mass_response
         self.draw_robot_parameters(torch.arange(n))
         self.cmd_history = torch.zeros(2, n, 3, device=self.device)
         self.v_lag = torch.zeros(n, 3, device=self.device)
@@ -117,20 +142,9 @@ class NavTrainer:
         self.totals = {"success": 0, "timeout": 0, "turnover": 0}
 
     def draw_robot_parameters(self, ids: torch.Tensor) -> None:
-        """Per-robot maximum speed, point-mass delay and lag, and gait frequency, drawn from the generator of each
-        robot's environment."""
-        per = self.cfg.robots_per_env
-        lo, hi = self.cfg.max_speed_range
-        f_lo, f_hi = self.driver.gait.freq_range
-        ids = ids.cpu()
-        for e in torch.unique(ids // per).tolist():
-            sel = ids[ids // per == e]
-            g = self.env_gens[e]
-            k = sel.numel()
-            self.driver.max_speed[sel] = (lo + (hi - lo) * torch.rand(k, generator=g)).to(self.device)
-            d, a = self._sample_response(k, CONTROL_DT, generator=g)
-            self.delay[sel], self.alpha[sel] = d.to(self.device), a.to(self.device)
-            self.driver.gait.freq[sel] = (f_lo + (f_hi - f_lo) * torch.rand(k, generator=g)).to(self.device)
+        """Per-robot parameters of :func:`draw_robot_parameters` for robots ``ids``."""
+        draw_robot_parameters(ids, driver=self.driver, env_gens=self.env_gens, robots_per_env=self.cfg.robots_per_env,
+                              max_speed_range=self.cfg.max_speed_range, delay=self.delay, alpha=self.alpha)
 
     def rollout(self):
         """One window: 80 sim steps, 20 navigation commands with gradients; returns (cmd, heading, window)."""

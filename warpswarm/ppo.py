@@ -301,9 +301,9 @@ class SwarmNavVecEnv(VecEnv):
     """
 
     def __init__(self, cfg: PPOTrainConfig, scenes: list, device: str, loco=None):
-        from warpswarm.bridge import NavigationSurrogate, sample_point_mass_response
+        from warpswarm.bridge import NavigationSurrogate
         from warpswarm.config import config_to_dict
-        from warpswarm.nav_train import scene_obstacles_xy
+        from warpswarm.nav_train import environment_generators, scene_obstacles_xy
         from warpswarm.rollout import make_sensor
         from warpswarm.world import SwarmWorld
 
@@ -320,12 +320,7 @@ class SwarmNavVecEnv(VecEnv):
         self.driver = PolicyDriver(self.world, loco=loco, nav=None, seed=cfg.seed,
                                    sensor=make_sensor(self.world, cfg.camera))
         # per-environment generators, seeded as NavTrainer's: the same first robot parameters as our method's run
-        self.env_gens = []
-        for e in range(len(scenes)):
-            g = torch.Generator(device="cpu")
-            g.manual_seed(cfg.seed * 1_000_003 + e)
-            self.env_gens.append(g)
-        self._sample_response = sample_point_mass_response
+        self.env_gens = environment_generators(cfg.seed, len(scenes))
         self.delay = torch.ones(n, dtype=torch.int32, device=self.device)
         self.alpha = torch.zeros(n, device=self.device)
         # one pinned control step, forward only: the proximity kernels evaluated on the simulated positions
@@ -350,18 +345,11 @@ class SwarmNavVecEnv(VecEnv):
     def draw_robot_parameters(self, ids: torch.Tensor) -> None:
         """Per-robot maximum speed and gait frequency (and the point-mass response, drawn to keep the generators
         in step with NavTrainer's) from each robot's environment generator."""
-        per = self.config.robots_per_env
-        lo, hi = self.config.max_speed_range
-        f_lo, f_hi = self.driver.gait.freq_range
-        ids = ids.cpu()
-        for e in torch.unique(ids // per).tolist():
-            sel = ids[ids // per == e]
-            g = self.env_gens[e]
-            k = sel.numel()
-            self.driver.max_speed[sel] = (lo + (hi - lo) * torch.rand(k, generator=g)).to(self.device)
-            d, a = self._sample_response(k, CONTROL_DT, generator=g)
-            self.delay[sel], self.alpha[sel] = d.to(self.device), a.to(self.device)
-            self.driver.gait.freq[sel] = (f_lo + (f_hi - f_lo) * torch.rand(k, generator=g)).to(self.device)
+        from warpswarm.nav_train import draw_robot_parameters
+
+        draw_robot_parameters(ids, driver=self.driver, env_gens=self.env_gens,
+                              robots_per_env=self.config.robots_per_env,
+                              max_speed_range=self.config.max_speed_range, delay=self.delay, alpha=self.alpha)
 
     def _observe(self):
         from tensordict import TensorDict
