@@ -21,7 +21,6 @@ import argparse
 import contextlib
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -290,13 +289,9 @@ def plot_behaviour(runs: dict, path: str | Path, *, goal_points: np.ndarray | No
                  f"x turnover) and minimum distances (dashed: {ROBOT_SAFETY_DISTANCE} m robot, "
                  f"{OBSTACLE_SAFETY_DISTANCE} m obstacle)", fontsize=8.5)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    from warpswarm.plots import save_figure
+
+    return save_figure(fig, path, dpi=120)
 
 
 # ---------------------------------------------------------------------------------------------------- CLI

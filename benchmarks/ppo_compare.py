@@ -30,13 +30,10 @@ def _read(path: str) -> list[dict]:
 
 
 def _smooth(x: np.ndarray, k: int) -> np.ndarray:
-    k = max(1, min(k, len(x)))
-    c = np.cumsum(np.insert(x, 0, 0.0))
-    out = np.empty_like(x)
-    for i in range(len(x)):  # trailing window: the value at i uses samples up to i only
-        lo = max(0, i - k + 1)
-        out[i] = (c[i + 1] - c[lo]) / (i + 1 - lo)
-    return out
+    """Trailing moving average over at most ``k`` values (all available ones at the start)."""
+    from warpswarm.plots import trailing_mean
+
+    return trailing_mean(x, max(1, min(k, len(x))))
 
 
 def ours_curve(rows: list[dict], robots: int, steps: int) -> dict:
@@ -58,7 +55,7 @@ def ppo_curve(rows: list[dict]) -> dict:
 
 
 def compare(ours: dict, ppo: dict, window: int = 20) -> dict:
-    ours_s, ppo_s = _smooth(ours["reward"], window), _smooth(ppo["reward"], window)
+    ours_s = _smooth(ours["reward"], window)
     tail = max(1, len(ppo["reward"]) // 10)
     ppo_final = float(np.mean(ppo["reward"][-tail:]))
     hit = np.flatnonzero(ours_s >= ppo_final)
@@ -81,7 +78,6 @@ def compare(ours: dict, ppo: dict, window: int = 20) -> dict:
         out["ours_wall_s_to_ppo_final"] = None
         out["sample_ratio"] = None
     out["goal_sample_ratio_le_0.02"] = bool(out["sample_ratio"] is not None and out["sample_ratio"] <= 0.02)
-    out["_smoothed"] = (ours_s, ppo_s)
     return out
 
 
@@ -91,7 +87,8 @@ def plot(ours: dict, ppo: dict, summary: dict, path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ours_s, ppo_s = summary["_smoothed"]
+    window = summary["smoothing_window"]
+    ours_s, ppo_s = _smooth(ours["reward"], window), _smooth(ppo["reward"], window)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, key, label in ((axes[0], "samples", "robot-steps (60 Hz)"), (axes[1], "wall_s", "wall-clock [s]")):
         ax.plot(ours[key], ours["reward"], color="C0", alpha=0.25, lw=0.8)
@@ -133,7 +130,6 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plot(ours, ppo, summary, out.with_name(out.name + ".png"), args.title)
-    summary.pop("_smoothed")
     summary.update({"ours_metrics": args.ours, "ppo_metrics": args.ppo})
     tmp = out.with_name(out.name + ".json.tmp")
     tmp.write_text(json.dumps(summary, indent=1) + "\n")

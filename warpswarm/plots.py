@@ -17,12 +17,30 @@ import numpy as np
 from warpswarm.runs import METRICS_FILE, read_metrics
 
 
-def _smooth(y: np.ndarray, k: int) -> np.ndarray:
+def trailing_mean(y: np.ndarray, k: int) -> np.ndarray:
+    """Moving average over the last ``k`` values (fewer at the start); ``y`` unchanged when ``k <= 1`` or
+    ``len(y) < k``."""
     if k <= 1 or len(y) < k:
         return y
     c = np.cumsum(np.insert(y, 0, 0.0))
     head = c[1:k] / np.arange(1, k)
     return np.concatenate([head, (c[k:] - c[:-k]) / k])
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save a matplotlib figure through a temporary file and a rename (never a half-written PNG), close it and
+    return the path; the folder is created."""
+    import os
+
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
+    fig.savefig(tmp, dpi=dpi)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
 
 
 def learning_curve(run: str | Path, out: str | Path, *, title: str | None = None, window: int = 20) -> Path:
@@ -48,7 +66,7 @@ def learning_curve(run: str | Path, out: str | Path, *, title: str | None = None
         ax = axes[0, col]
         for k in losses + ["loss/total"]:
             y = np.array([r.get(k, np.nan) for r in rows], dtype=float)
-            ax.plot(x, _smooth(y, window), label=k[5:], lw=2 if k == "loss/total" else 1)
+            ax.plot(x, trailing_mean(y, window), label=k[5:], lw=2 if k == "loss/total" else 1)
         ax.set_yscale("log")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("loss (moving mean)")
@@ -57,7 +75,7 @@ def learning_curve(run: str | Path, out: str | Path, *, title: str | None = None
         ax = axes[1, col]
         for k in rates:
             y = np.array([r.get(k, np.nan) for r in rows], dtype=float)
-            ax.plot(x, _smooth(y, window), label=k[5:])
+            ax.plot(x, trailing_mean(y, window), label=k[5:])
         ax.set_xlabel(xlabel)
         ax.set_ylabel("share of robots per update (moving mean)")
         ax.grid(alpha=0.3)
