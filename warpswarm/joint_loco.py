@@ -59,6 +59,9 @@ class JointLocoTraining:
         self.registry = locomotion_loss_registry(loss)
         self.surrogate = LocomotionSurrogate(num_robots=self.world.n_robots, num_steps=self.steps, dt=CONTROL_DT,
                                              loss=loss, device=self.device, use_graph=self.device.type == "cuda")
+        from warpswarm.runs import NanGuard
+
+        self.guard = NanGuard()
         self._clear()
         self.history: list[dict[str, float]] = []
 
@@ -68,9 +71,9 @@ class JointLocoTraining:
         self.v_ref, self.yaw_ref, self.yaw_rate_ref, self.obs = [], [], [], []
 
     def _snapshot(self) -> dict[str, torch.Tensor]:
-        r = self.driver.robot
-        return {"pos": r.pos.clone(), "quat": r.quat.clone(), "vel": r.lin_vel.clone(),
-                "ang_vel": r.ang_vel_body.clone(), "q": r.leg_q.clone(), "qd": r.leg_qd.clone()}
+        from warpswarm.loco_train import robot_snapshot
+
+        return robot_snapshot(self.driver.robot)
 
     def before_step(self) -> None:
         """This frame's joint targets (with gradient) from the current, detached navigation command."""
@@ -107,7 +110,7 @@ class JointLocoTraining:
 
     def update(self) -> dict[str, float]:
         """One AdamW step of the locomotion policy on the recorded window; returns its loss terms."""
-        from warpswarm.loco_train import GRAD_CLIP, sanitize_window, swing_loss
+        from warpswarm.loco_train import GRAD_CLIP, anchor_loss, load_window, sanitize_window, swing_loss
 
         w = {key: torch.stack([s[key] for s in self.snaps]) for key in self.snaps[0]}
         w.update(stance=torch.stack(self.contact), swing=torch.stack(self.swing), foot_ref=torch.stack(self.foot_ref),
@@ -115,36 +118,23 @@ class JointLocoTraining:
                  yaw_rate_ref=torch.stack(self.yaw_rate_ref))
         w, bad = sanitize_window(w)
         joint_target = torch.stack(self.targets)
-        self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
-                                   base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
-                                   swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
-                                   yaw_rate_ref=w["yaw_rate_ref"])
+        load_window(self.surrogate, w)
         result = self.registry(self.surrogate(joint_target))
         swing = swing_loss(joint_target, w)
-        with torch.no_grad():
-            obs = torch.stack(self.obs)
-            ref = self.anchor.joint_targets(self.anchor(obs))
-        anchor = ((joint_target - ref) ** 2).sum(-1).mean()
+        anchor = anchor_loss(self.anchor, joint_target, torch.stack(self.obs))
         total = result.total + self.swing_weight * swing + self.anchor_weight * anchor
         self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        if self.world_size > 1:
+            from warpswarm.nav_train import average_gradients
+
+            average_gradients(self.policy, self.world_size)
+        torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
+        guard = self.guard.step(self.optimizer, total)  # steps only on a finite loss and finite gradients
         out = {f"loco/{k}": float(v) for k, v in result.terms.items()}
         out.update({"loco/swing": float(swing.detach()), "loco/anchor": float(anchor.detach()),
-                    "loco/total": float(total.detach()), "loco/nan_robots": float(bad.float().mean())})
-        if torch.isfinite(total):
-            total.backward()
-            if self.world_size > 1:
-                from warpswarm.nav_train import average_gradients
-
-                average_gradients(self.policy, self.world_size)
-            grads = [p.grad for p in self.policy.parameters() if p.grad is not None]
-            if all(torch.isfinite(g).all() for g in grads):
-                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
-                self.optimizer.step()
-                out["loco/skipped"] = 0.0
-            else:
-                out["loco/skipped"] = 1.0
-        else:
-            out["loco/skipped"] = 1.0
+                    "loco/total": float(total.detach()), "loco/nan_robots": float(bad.float().mean()),
+                    "loco/skipped": float(not guard.updated)})
         self.scheduler.step()
         return out
 

@@ -79,6 +79,30 @@ def swing_loss(q_target: torch.Tensor, window: dict) -> torch.Tensor:
     return err.sum(-1).mean()
 
 
+def robot_snapshot(robot) -> dict[str, torch.Tensor]:
+    """Copies of the trunk and joint state a locomotion window records (``RobotTensors`` views change every step)."""
+    return {"pos": robot.pos.clone(), "quat": robot.quat.clone(), "vel": robot.lin_vel.clone(),
+            "ang_vel": robot.ang_vel_body.clone(), "q": robot.leg_q.clone(), "qd": robot.leg_qd.clone()}
+
+
+def load_window(surrogate, w: dict) -> None:
+    """Hand a recorded window (simulated states and references, detached) to the rigid-body surrogate."""
+    surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"], base_ang_vel=w["ang_vel"],
+                          joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"], swing=w["swing"],
+                          foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
+                          yaw_rate_ref=w["yaw_rate_ref"])
+
+
+def anchor_loss(anchor, joint_target: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+    """Mean over robots and frames of the squared joint-target difference to the ``anchor`` policy on the same
+    observations (0 without one)."""
+    if anchor is None:
+        return joint_target.new_zeros(())
+    with torch.no_grad():
+        ref = anchor.joint_targets(anchor(obs))
+    return ((joint_target - ref) ** 2).sum(-1).mean()
+
+
 @dataclass
 class Commands:
     """Per-robot locomotion commands (all [n] or [n, 2] torch tensors)."""
@@ -196,9 +220,7 @@ class LocoTrainer:
                                 r.leg_qd)
 
     def _snapshot(self) -> dict[str, torch.Tensor]:
-        r = self.robot
-        return {"pos": r.pos.clone(), "quat": r.quat.clone(), "vel": r.lin_vel.clone(),
-                "ang_vel": r.ang_vel_body.clone(), "q": r.leg_q.clone(), "qd": r.leg_qd.clone()}
+        return robot_snapshot(self.robot)
 
     def rollout(self):
         """Simulate one window; returns (joint targets with grad [T,n,12], detached window data)."""
@@ -297,11 +319,7 @@ class LocoTrainer:
 
     def anchor_loss(self, joint_target: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Mean over robots and frames of the squared offset difference to the anchor policy (0 without one)."""
-        if self.anchor is None:
-            return joint_target.new_zeros(())
-        with torch.no_grad():
-            ref = self.anchor.joint_targets(self.anchor(obs))
-        return ((joint_target - ref) ** 2).sum(-1).mean()
+        return anchor_loss(self.anchor, joint_target, obs)
 
     def end_window(self, bad: torch.Tensor | None = None) -> torch.Tensor:
         """Reset fallen, timed-out and ``bad`` robots individually and resample due commands; returns the [n] fallen
@@ -338,10 +356,7 @@ class LocoTrainer:
 
     def load_window(self, w: dict) -> None:
         """Hand a recorded window (simulated states and references, detached) to the rigid-body surrogate."""
-        self.surrogate.set_episode(base_pos=w["pos"], base_quat=w["quat"], base_vel=w["vel"],
-                                   base_ang_vel=w["ang_vel"], joint_q=w["q"], joint_qd=w["qd"], stance=w["stance"],
-                                   swing=w["swing"], foot_ref=w["foot_ref"], v_ref=w["v_ref"], yaw_ref=w["yaw_ref"],
-                                   yaw_rate_ref=w["yaw_rate_ref"])
+        load_window(self.surrogate, w)
 
     def state_objects(self) -> dict:
         """Everything a checkpoint must hold to resume this trainer."""
