@@ -77,7 +77,19 @@ def compare(ours: dict, ppo: dict, window: int = 20) -> dict:
         out["ours_samples_to_ppo_final"] = None
         out["ours_wall_s_to_ppo_final"] = None
         out["sample_ratio"] = None
+    # The first crossing can come from an early transient (the smoothed curve of the first episodes); the sustained
+    # one is the first update from which the smoothed curve never falls below PPO's final reward again.
+    below = np.flatnonzero(ours_s < ppo_final)
+    j = 0 if not len(below) else int(below[-1]) + 1
+    if j < len(ours_s):
+        out["ours_samples_to_ppo_final_sustained"] = float(ours["samples"][j])
+        out["sample_ratio_sustained"] = float(ours["samples"][j] / ppo["samples"][-1])
+    else:
+        out["ours_samples_to_ppo_final_sustained"] = None
+        out["sample_ratio_sustained"] = None
     out["goal_sample_ratio_le_0.02"] = bool(out["sample_ratio"] is not None and out["sample_ratio"] <= 0.02)
+    out["goal_sample_ratio_sustained_le_0.02"] = bool(out["sample_ratio_sustained"] is not None
+                                                      and out["sample_ratio_sustained"] <= 0.02)
     return out
 
 

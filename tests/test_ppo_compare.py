@@ -33,6 +33,21 @@ def test_compare_finds_first_sample_reaching_ppo_final():
     assert not s["goal_sample_ratio_le_0.02"]
 
 
+def test_compare_sustained_crossing_ignores_an_early_transient():
+    # ours peaks above PPO's final early (-0.5 at index 1), drops below, and stays above from index 6 on
+    r = np.array([-2.0, -0.5, -1.5, -1.8, -1.6, -1.2, -0.9, -0.8, -0.7, -0.6])
+    ours = {"samples": np.arange(1, 11) * 100.0, "wall_s": np.arange(1, 11) * 1.0, "reward": r}
+    ppo = {"samples": np.arange(1, 11) * 1000.0, "wall_s": np.arange(1, 11) * 3.0, "reward": np.full(10, -1.0)}
+    s = pc.compare(ours, ppo, window=1)
+    assert s["ours_samples_to_ppo_final"] == 200.0
+    assert s["ours_samples_to_ppo_final_sustained"] == 700.0
+    assert s["sample_ratio_sustained"] == 700.0 / 10000.0
+    assert s["goal_sample_ratio_le_0.02"] and not s["goal_sample_ratio_sustained_le_0.02"]
+    # ending below PPO's final: no sustained crossing
+    s = pc.compare({**ours, "reward": r[:3]}, ppo, window=1)
+    assert s["ours_samples_to_ppo_final_sustained"] is None and s["sample_ratio_sustained"] is None
+
+
 def test_compare_reports_none_when_never_reached(tmp_path):
     ours = {"samples": np.array([100.0, 200.0]), "wall_s": np.array([1.0, 2.0]), "reward": np.array([-5.0, -4.0])}
     ppo = {"samples": np.array([1000.0]), "wall_s": np.array([3.0]), "reward": np.array([-1.0])}
