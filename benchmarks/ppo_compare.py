@@ -6,7 +6,8 @@ trainer logs the same loss as ``loss/total``). Samples are robot-steps at 60 Hz 
 ``robots x sim_steps_per_opt_step`` per update, PPO the ``samples`` column of ``ppo_metrics.jsonl``. Wall-clock:
 ours from the ``time`` stamps of ``metrics.jsonl`` (first update's duration estimated as the second's), PPO its
 ``wall_s`` column. The summary says how many samples and seconds ours needed to reach PPO's final reward (mean of
-its last 10 % of iterations), both curves smoothed by a moving average::
+its last 10 % of iterations), both curves smoothed by a moving average. With several seeds (``--ours A B C
+--ppo X Y Z``) PPO's final reward is the mean over its runs and the summary gives each of our runs and the mean::
 
     python benchmarks/ppo_compare.py --ours results/camera/train_ss4_metrics.jsonl --ours-robots 16 \\
         --ppo runs/ppo_exchange16/ppo_metrics.jsonl --out results/ppo/position_exchange
@@ -54,16 +55,21 @@ def ppo_curve(rows: list[dict]) -> dict:
             "reward": np.array([r["reward_per_step"] for r in rows], dtype=float)}
 
 
-def compare(ours: dict, ppo: dict, window: int = 20) -> dict:
+def final_reward(curve: dict) -> float:
+    """Mean reward of the last 10 % of a curve's points."""
+    return float(np.mean(curve["reward"][-max(1, len(curve["reward"]) // 10):]))
+
+
+def compare(ours: dict, ppo: dict, window: int = 20, ppo_final: float | None = None) -> dict:
+    """Where ``ours`` reaches PPO's final reward (``ppo_final``; default: that of ``ppo``)."""
     ours_s = _smooth(ours["reward"], window)
-    tail = max(1, len(ppo["reward"]) // 10)
-    ppo_final = float(np.mean(ppo["reward"][-tail:]))
+    ppo_final = final_reward(ppo) if ppo_final is None else float(ppo_final)
     hit = np.flatnonzero(ours_s >= ppo_final)
     out = {
         "ppo_final_reward": ppo_final,
         "ppo_samples": float(ppo["samples"][-1]),
         "ppo_wall_s": float(ppo["wall_s"][-1]),
-        "ours_final_reward": float(np.mean(ours["reward"][-max(1, len(ours["reward"]) // 10):])),
+        "ours_final_reward": final_reward(ours),
         "ours_samples": float(ours["samples"][-1]),
         "ours_wall_s": float(ours["wall_s"][-1]),
         "smoothing_window": window,
@@ -93,20 +99,47 @@ def compare(ours: dict, ppo: dict, window: int = 20) -> dict:
     return out
 
 
-def plot(ours: dict, ppo: dict, summary: dict, path: Path, title: str) -> None:
+def compare_runs(ours_runs: list[dict], ppo_runs: list[dict], window: int = 20) -> dict:
+    """Several seeds of each method: PPO's final reward is the mean over its runs, every run of ours is compared
+    against it (:func:`compare`), and the top-level fields are the means over our runs (a sample count or ratio
+    that some run never reached makes its mean ``None``)."""
+    if len(ours_runs) == 1 and len(ppo_runs) == 1:
+        return compare(ours_runs[0], ppo_runs[0], window)
+    ppo_finals = [final_reward(p) for p in ppo_runs]
+    ref = float(np.mean(ppo_finals))
+    ppo_mean = {"samples": np.array([np.mean([p["samples"][-1] for p in ppo_runs])]),
+                "wall_s": np.array([np.mean([p["wall_s"][-1] for p in ppo_runs])]), "reward": np.array([ref])}
+    per_run = [compare(o, ppo_mean, window, ppo_final=ref) for o in ours_runs]
+    out = {"ppo_final_reward": ref, "ppo_final_reward_per_run": ppo_finals, "runs_ours": len(ours_runs),
+           "runs_ppo": len(ppo_runs), "smoothing_window": window}
+    for key in ("ppo_samples", "ppo_wall_s", "ours_final_reward", "ours_samples", "ours_wall_s",
+                "ours_samples_to_ppo_final", "ours_wall_s_to_ppo_final", "sample_ratio",
+                "ours_samples_to_ppo_final_sustained", "sample_ratio_sustained"):
+        vals = [r[key] for r in per_run]
+        out[key] = None if any(v is None for v in vals) else float(np.mean(vals))
+        out[key + "_per_run"] = vals
+    out["goal_sample_ratio_le_0.02"] = bool(out["sample_ratio"] is not None and out["sample_ratio"] <= 0.02)
+    out["goal_sample_ratio_sustained_le_0.02"] = bool(out["sample_ratio_sustained"] is not None
+                                                      and out["sample_ratio_sustained"] <= 0.02)
+    return out
+
+
+def plot(ours_runs: list[dict], ppo_runs: list[dict], summary: dict, path: Path, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     window = summary["smoothing_window"]
-    ours_s, ppo_s = _smooth(ours["reward"], window), _smooth(ppo["reward"], window)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    raw = len(ours_runs) == 1 and len(ppo_runs) == 1  # one run each: the unsmoothed curves too
     for ax, key, label in ((axes[0], "samples", "robot-steps (60 Hz)"), (axes[1], "wall_s", "wall-clock [s]")):
-        ax.plot(ours[key], ours["reward"], color="C0", alpha=0.25, lw=0.8)
-        ax.plot(ours[key], ours_s, color="C0", label="ours (surrogate gradients)")
-        ax.plot(ppo[key], ppo["reward"], color="C3", alpha=0.25, lw=0.8)
-        ax.plot(ppo[key], ppo_s, color="C3", label="PPO (rsl-rl)")
+        for runs, color, name in ((ours_runs, "C0", "ours (surrogate gradients)"), (ppo_runs, "C3", "PPO (rsl-rl)")):
+            for i, c in enumerate(runs):
+                if raw:
+                    ax.plot(c[key], c["reward"], color=color, alpha=0.25, lw=0.8)
+                ax.plot(c[key], _smooth(c["reward"], window), color=color, lw=1.5 if raw else 1.0,
+                        label=name + ("" if len(runs) == 1 else f" ({len(runs)} seeds)") if i == 0 else None)
         ax.axhline(summary["ppo_final_reward"], color="C3", ls="--", lw=1, label="PPO final")
         ax.set_xscale("log")
         ax.set_xlabel(label)
@@ -115,34 +148,38 @@ def plot(ours: dict, ppo: dict, summary: dict, path: Path, title: str) -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from warpswarm.plots import save_figure
+
+    save_figure(fig, path)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], allow_abbrev=False)
-    p.add_argument("--ours", required=True, help="our trainer's metrics.jsonl")
+    p.add_argument("--ours", required=True, nargs="+", help="our trainer's metrics.jsonl (one per seed)")
     p.add_argument("--ours-robots", type=int, required=True, help="robots of our run (envs x robots per env)")
     p.add_argument("--ours-steps", type=int, default=80, help="simulation steps per update of our run")
-    p.add_argument("--ppo", required=True, help="train/ppo.py's ppo_metrics.jsonl")
+    p.add_argument("--ppo", required=True, nargs="+", help="train/ppo.py's ppo_metrics.jsonl (one per seed)")
     p.add_argument("--window", type=int, default=20, help="moving-average window [updates / iterations]")
     p.add_argument("--out", required=True, help="output stem: writes STEM.json and STEM.png")
     p.add_argument("--title", default="ours vs PPO")
     args = p.parse_args(argv)
     try:
-        ours = ours_curve(_read(args.ours), args.ours_robots, args.ours_steps)
-        ppo = ppo_curve(_read(args.ppo))
+        ours = [ours_curve(_read(f), args.ours_robots, args.ours_steps) for f in args.ours]
+        ppo = [ppo_curve(_read(f)) for f in args.ppo]
     except (FileNotFoundError, json.JSONDecodeError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    if not len(ours["reward"]) or not len(ppo["reward"]):
-        print("error: a metrics file holds no rewards", file=sys.stderr)
+    empty = [f for f, c in zip(args.ours + args.ppo, ours + ppo) if not len(c["reward"])]
+    if empty:
+        print(f"error: no rewards in {', '.join(empty)}", file=sys.stderr)
         return 2
-    summary = compare(ours, ppo, args.window)
+    summary = compare_runs(ours, ppo, args.window)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plot(ours, ppo, summary, out.with_name(out.name + ".png"), args.title)
-    summary.update({"ours_metrics": args.ours, "ppo_metrics": args.ppo})
+    one = len(args.ours) == 1 and len(args.ppo) == 1
+    summary.update({"ours_metrics": args.ours[0] if one else args.ours,
+                    "ppo_metrics": args.ppo[0] if one else args.ppo})
     tmp = out.with_name(out.name + ".json.tmp")
     tmp.write_text(json.dumps(summary, indent=1) + "\n")
     tmp.replace(out.with_name(out.name + ".json"))

@@ -68,3 +68,34 @@ def test_cli_writes_json_and_png_and_rejects_missing_file(tmp_path):
     assert (tmp_path / "cmp.png").stat().st_size > 0
     assert pc.main(["--ours", str(tmp_path / "nope.jsonl"), "--ours-robots", "2", "--ppo", str(ppo),
                     "--out", str(tmp_path / "x")]) == 2
+
+
+def test_several_seeds_compare_against_the_mean_ppo_final(tmp_path):
+    def ours_file(name, rewards):
+        f = tmp_path / name
+        f.write_text("\n".join(json.dumps({"time": float(i), "loss/total": -r}) for i, r in enumerate(rewards)))
+        return str(f)
+
+    def ppo_file(name, final):
+        f = tmp_path / name
+        f.write_text("\n".join(json.dumps({"samples": 1000 * (i + 1), "wall_s": i + 1.0, "reward_per_step": final})
+                               for i in range(10)))
+        return str(f)
+
+    # PPO runs end at -1.0 and -2.0: the reference is -1.5; ours run a reaches it at update 3, run b at update 5
+    a = ours_file("a.jsonl", [-3.0, -2.0, -1.5, -1.0, -0.5])
+    b = ours_file("b.jsonl", [-3.0, -2.5, -2.0, -1.8, -1.4])
+    assert pc.main(["--ours", a, b, "--ours-robots", "1", "--ours-steps", "10", "--ppo", ppo_file("x.jsonl", -1.0),
+                    ppo_file("y.jsonl", -2.0), "--out", str(tmp_path / "cmp"), "--window", "1"]) == 0
+    s = json.loads((tmp_path / "cmp.json").read_text())
+    assert s["ppo_final_reward"] == -1.5 and s["ppo_final_reward_per_run"] == [-1.0, -2.0]
+    assert s["ours_samples_to_ppo_final_per_run"] == [30.0, 50.0]
+    assert s["ours_samples_to_ppo_final"] == 40.0
+    assert s["sample_ratio"] == 40.0 / 10000.0
+    assert s["runs_ours"] == 2 and s["ours_metrics"] == [a, b]
+    # a run that never gets there makes the mean undefined
+    c = ours_file("c.jsonl", [-3.0, -2.9])
+    assert pc.main(["--ours", a, c, "--ours-robots", "1", "--ppo", ppo_file("x.jsonl", -1.0),
+                    ppo_file("y.jsonl", -2.0), "--out", str(tmp_path / "cmp2"), "--window", "1"]) == 0
+    s = json.loads((tmp_path / "cmp2.json").read_text())
+    assert s["sample_ratio"] is None and s["ours_samples_to_ppo_final_per_run"][1] is None
