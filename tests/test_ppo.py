@@ -131,7 +131,7 @@ def test_done_robots_are_reset(trainer):
 
 def test_two_ppo_iterations_update_the_policy_and_evaluate(trainer, tmp_path):
     from warpswarm.evaluate import record_episode
-    from warpswarm.ppo import PPODriver, load_ppo_actor
+    from warpswarm.ppo import PPODriver, load_ppo_actor, main
 
     actor, critic = trainer.alg.actor, trainer.alg.critic
     before = [p.detach().clone() for p in [*actor.parameters(), *critic.parameters()]]
@@ -157,6 +157,15 @@ def test_two_ppo_iterations_update_the_policy_and_evaluate(trainer, tmp_path):
     obs = trainer.env.get_observations()
     with torch.no_grad():
         assert torch.allclose(loaded(obs), trainer.alg.get_policy()(obs))
+    # the actor alone (train/ppo.py --export-actor) loads to the same actor, and is smaller
+    small = tmp_path / "actor.pt"
+    assert main(["--export-actor", str(path), str(small)]) == 0
+    again, _ = load_ppo_actor(small)
+    with torch.no_grad():
+        assert torch.equal(again(obs), loaded(obs))
+    assert small.stat().st_size < path.stat().st_size / 2
+    assert main(["--export-actor", str(tmp_path / "missing.pt"), str(tmp_path / "x.pt")]) == 2
+    assert not (tmp_path / "x.pt").exists()
     driver = PPODriver.from_checkpoint(trainer.env.world, path, loco=trainer.env.driver.loco,
                                        sensor=trainer.env.driver.sensor)
     rec = record_episode(trainer.env.world, driver, 8, progress=False, stop_when_done=False)

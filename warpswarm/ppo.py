@@ -90,6 +90,7 @@ __all__ = [
     "PPOTrainer",
     "SwarmNavVecEnv",
     "example_observations",
+    "export_ppo_actor",
     "load_ppo_actor",
     "rsl_rl_config",
     "step_loss_terms",
@@ -651,6 +652,18 @@ def load_ppo_actor(path: str | Path, device: str | torch.device = "cpu"):
     return actor.to(device).eval(), payload["infos"]["config"]
 
 
+def export_ppo_actor(checkpoint: str | Path, out: str | Path) -> Path:
+    """Write the actor of a ``train/ppo.py`` checkpoint alone (no critic, no optimiser: ~1/6 of the size), loadable
+    by :func:`load_ppo_actor` and ``train/eval.py --ppo``; atomic (temporary file + rename)."""
+    payload = _read_ppo_checkpoint(checkpoint)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    torch.save({k: payload[k] for k in ("actor_state_dict", "iter", "infos")}, tmp)
+    os.replace(tmp, out)
+    return out
+
+
 class PPODriver(PolicyDriver):
     """A trained PPO actor in place of the navigation policy: usable wherever a :class:`PolicyDriver` is
     (:func:`warpswarm.evaluate.record_episode`, recording). Acts deterministically (the Gaussian's mean).
@@ -744,7 +757,19 @@ def main(argv=None) -> int:
     parser.add_argument("--n", type=int, default=None, help="robots per environment (alias of --robots-per-env)")
     parser.add_argument("--test", action="store_true",
                         help="smoke run for CI: 1 environment of --n robots, 2 iterations of 8 steps per robot")
+    parser.add_argument("--export-actor", nargs=2, metavar=("CKPT", "OUT"), default=None,
+                        help="write the actor of checkpoint CKPT alone to OUT (for train/eval.py --ppo) and exit")
     args = parser.parse_args(argv)
+    if args.export_actor is not None:
+        from warpswarm.runs import CheckpointMismatchError, CheckpointNotFoundError
+
+        try:
+            out = export_ppo_actor(*args.export_actor)
+        except (CheckpointNotFoundError, CheckpointMismatchError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {out}")
+        return 0
     try:
         cfg = config_from_namespace(PPOTrainConfig, args)
         if args.n is not None:
