@@ -112,7 +112,10 @@ def compare_runs(ours_runs: list[dict], ppo_runs: list[dict], window: int = 20) 
     per_run = [compare(o, ppo_mean, window, ppo_final=ref) for o in ours_runs]
     out = {"ppo_final_reward": ref, "ppo_final_reward_per_run": ppo_finals, "runs_ours": len(ours_runs),
            "runs_ppo": len(ppo_runs), "smoothing_window": window}
-    for key in ("ppo_samples", "ppo_wall_s", "ours_final_reward", "ours_samples", "ours_wall_s",
+    for key, col in (("ppo_samples", "samples"), ("ppo_wall_s", "wall_s")):
+        vals = [float(c[col][-1]) for c in ppo_runs]
+        out[key], out[key + "_per_run"] = float(np.mean(vals)), vals
+    for key in ("ours_final_reward", "ours_samples", "ours_wall_s",
                 "ours_samples_to_ppo_final", "ours_wall_s_to_ppo_final", "sample_ratio",
                 "ours_samples_to_ppo_final_sustained", "sample_ratio_sustained"):
         vals = [r[key] for r in per_run]

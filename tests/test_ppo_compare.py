@@ -93,6 +93,7 @@ def test_several_seeds_compare_against_the_mean_ppo_final(tmp_path):
     assert s["ours_samples_to_ppo_final"] == 40.0
     assert s["sample_ratio"] == 40.0 / 10000.0
     assert s["runs_ours"] == 2 and s["ours_metrics"] == [a, b]
+    assert s["ppo_samples_per_run"] == [10000.0, 10000.0] and s["ppo_wall_s_per_run"] == [10.0, 10.0]
     # a run that never gets there makes the mean undefined
     c = ours_file("c.jsonl", [-3.0, -2.9])
     assert pc.main(["--ours", a, c, "--ours-robots", "1", "--ppo", ppo_file("x.jsonl", -1.0),
