@@ -60,25 +60,18 @@ def final_reward(curve: dict) -> float:
     return float(np.mean(curve["reward"][-max(1, len(curve["reward"]) // 10):]))
 
 
-def compare(ours: dict, ppo: dict, window: int = 20, ppo_final: float | None = None) -> dict:
-    """Where ``ours`` reaches PPO's final reward (``ppo_final``; default: that of ``ppo``)."""
+def _crossings(ours: dict, ppo_final: float, ppo_samples: float, window: int) -> dict:
+    """Where one run of ours reaches ``ppo_final``: its final reward and size, the first crossing of the smoothed
+    curve and the sustained one, in samples and as a share of ``ppo_samples`` (``None`` where never reached)."""
     ours_s = _smooth(ours["reward"], window)
-    ppo_final = final_reward(ppo) if ppo_final is None else float(ppo_final)
+    out = {"ours_final_reward": final_reward(ours), "ours_samples": float(ours["samples"][-1]),
+           "ours_wall_s": float(ours["wall_s"][-1])}
     hit = np.flatnonzero(ours_s >= ppo_final)
-    out = {
-        "ppo_final_reward": ppo_final,
-        "ppo_samples": float(ppo["samples"][-1]),
-        "ppo_wall_s": float(ppo["wall_s"][-1]),
-        "ours_final_reward": final_reward(ours),
-        "ours_samples": float(ours["samples"][-1]),
-        "ours_wall_s": float(ours["wall_s"][-1]),
-        "smoothing_window": window,
-    }
     if len(hit):
         i = int(hit[0])
         out["ours_samples_to_ppo_final"] = float(ours["samples"][i])
         out["ours_wall_s_to_ppo_final"] = float(ours["wall_s"][i])
-        out["sample_ratio"] = float(ours["samples"][i] / ppo["samples"][-1])
+        out["sample_ratio"] = float(ours["samples"][i] / ppo_samples)
     else:
         out["ours_samples_to_ppo_final"] = None
         out["ours_wall_s_to_ppo_final"] = None
@@ -89,42 +82,49 @@ def compare(ours: dict, ppo: dict, window: int = 20, ppo_final: float | None = N
     j = 0 if not len(below) else int(below[-1]) + 1
     if j < len(ours_s):
         out["ours_samples_to_ppo_final_sustained"] = float(ours["samples"][j])
-        out["sample_ratio_sustained"] = float(ours["samples"][j] / ppo["samples"][-1])
+        out["sample_ratio_sustained"] = float(ours["samples"][j] / ppo_samples)
     else:
         out["ours_samples_to_ppo_final_sustained"] = None
         out["sample_ratio_sustained"] = None
-    out["goal_sample_ratio_le_0.02"] = bool(out["sample_ratio"] is not None and out["sample_ratio"] <= 0.02)
-    out["goal_sample_ratio_sustained_le_0.02"] = bool(out["sample_ratio_sustained"] is not None
-                                                      and out["sample_ratio_sustained"] <= 0.02)
     return out
+
+
+def _with_goals(out: dict) -> dict:
+    """Add the paper's "PPO's final reward with <= 2 % of its samples" verdicts (first and sustained crossing)."""
+    for suffix in ("", "_sustained"):
+        ratio = out["sample_ratio" + suffix]
+        out[f"goal_sample_ratio{suffix}_le_0.02"] = bool(ratio is not None and ratio <= 0.02)
+    return out
+
+
+def compare(ours: dict, ppo: dict, window: int = 20) -> dict:
+    """Where ``ours`` reaches the final reward of ``ppo`` (see :func:`_crossings`)."""
+    ppo_final, ppo_samples = final_reward(ppo), float(ppo["samples"][-1])
+    out = {"ppo_final_reward": ppo_final, "ppo_samples": ppo_samples, "ppo_wall_s": float(ppo["wall_s"][-1]),
+           "smoothing_window": window}
+    out.update(_crossings(ours, ppo_final, ppo_samples, window))
+    return _with_goals(out)
 
 
 def compare_runs(ours_runs: list[dict], ppo_runs: list[dict], window: int = 20) -> dict:
     """Several seeds of each method: PPO's final reward is the mean over its runs, every run of ours is compared
-    against it (:func:`compare`), and the top-level fields are the means over our runs (a sample count or ratio
-    that some run never reached makes its mean ``None``)."""
+    against it (:func:`_crossings`, ratios to PPO's mean sample count), and the top-level fields are the means over
+    the runs (a sample count or ratio that some run never reached makes its mean ``None``)."""
     if len(ours_runs) == 1 and len(ppo_runs) == 1:
         return compare(ours_runs[0], ppo_runs[0], window)
     ppo_finals = [final_reward(p) for p in ppo_runs]
     ref = float(np.mean(ppo_finals))
-    ppo_mean = {"samples": np.array([np.mean([p["samples"][-1] for p in ppo_runs])]),
-                "wall_s": np.array([np.mean([p["wall_s"][-1] for p in ppo_runs])]), "reward": np.array([ref])}
-    per_run = [compare(o, ppo_mean, window, ppo_final=ref) for o in ours_runs]
     out = {"ppo_final_reward": ref, "ppo_final_reward_per_run": ppo_finals, "runs_ours": len(ours_runs),
            "runs_ppo": len(ppo_runs), "smoothing_window": window}
     for key, col in (("ppo_samples", "samples"), ("ppo_wall_s", "wall_s")):
         vals = [float(c[col][-1]) for c in ppo_runs]
         out[key], out[key + "_per_run"] = float(np.mean(vals)), vals
-    for key in ("ours_final_reward", "ours_samples", "ours_wall_s",
-                "ours_samples_to_ppo_final", "ours_wall_s_to_ppo_final", "sample_ratio",
-                "ours_samples_to_ppo_final_sustained", "sample_ratio_sustained"):
+    per_run = [_crossings(o, ref, out["ppo_samples"], window) for o in ours_runs]
+    for key in per_run[0]:
         vals = [r[key] for r in per_run]
         out[key] = None if any(v is None for v in vals) else float(np.mean(vals))
         out[key + "_per_run"] = vals
-    out["goal_sample_ratio_le_0.02"] = bool(out["sample_ratio"] is not None and out["sample_ratio"] <= 0.02)
-    out["goal_sample_ratio_sustained_le_0.02"] = bool(out["sample_ratio_sustained"] is not None
-                                                      and out["sample_ratio_sustained"] <= 0.02)
-    return out
+    return _with_goals(out)
 
 
 def plot(ours_runs: list[dict], ppo_runs: list[dict], summary: dict, path: Path, title: str) -> None:
