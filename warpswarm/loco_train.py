@@ -461,9 +461,9 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     ``distill_max_speed``), log it to ``distill.jsonl`` and save ``distilled.pt`` in the run folder."""
     import dataclasses
     import json
-    import os
 
     from warpswarm.loco_distill import distill
+    from warpswarm.runs import torch_save_atomic
 
     cfg = trainer.cfg
     lo, hi = cfg.max_speed_range
@@ -484,9 +484,7 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     trainer.cfg = cfg
     trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))
     trainer.set_anchor()
-    tmp = run.path / "distilled.pt.tmp"
-    torch.save({"model": trainer.policy.state_dict()}, tmp)
-    os.replace(tmp, run.path / "distilled.pt")
+    torch_save_atomic({"model": trainer.policy.state_dict()}, run.path / "distilled.pt")
 
 
 def resolve_device(name: str) -> str:

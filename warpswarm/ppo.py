@@ -655,13 +655,10 @@ def load_ppo_actor(path: str | Path, device: str | torch.device = "cpu"):
 def export_ppo_actor(checkpoint: str | Path, out: str | Path) -> Path:
     """Write the actor of a ``train/ppo.py`` checkpoint alone (no critic, no optimiser: ~1/6 of the size), loadable
     by :func:`load_ppo_actor` and ``train/eval.py --ppo``; atomic (temporary file + rename)."""
+    from warpswarm.runs import torch_save_atomic
+
     payload = _read_ppo_checkpoint(checkpoint)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    torch.save({k: payload[k] for k in ("actor_state_dict", "iter", "infos")}, tmp)
-    os.replace(tmp, out)
-    return out
+    return torch_save_atomic({k: payload[k] for k in ("actor_state_dict", "iter", "infos")}, out)
 
 
 class PPODriver(PolicyDriver):

@@ -72,6 +72,7 @@ __all__ = [
     "NanGuard",
     "NanGuardResult",
     "save_checkpoint",
+    "torch_save_atomic",
     "load_checkpoint",
     "read_checkpoint",
     "capture_rng_state",
@@ -143,6 +144,15 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
             os.unlink(tmp)
         raise
     _fsync_dir(path.parent)
+
+
+def torch_save_atomic(obj: Any, path: str | Path) -> Path:
+    """``torch.save`` to ``path`` atomically (serialised in memory, then :func:`_atomic_write_bytes`); returns it."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    path = Path(path)
+    _atomic_write_bytes(path, buf.getvalue())
+    return path
 
 
 def _flat_items(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
