@@ -236,15 +236,15 @@ class NavTrainer:
         return metrics
 
     def state_objects(self) -> dict:
+        state = {"models": {"nav": self.policy}, "optimizers": {"nav": self.optimizer},
+                 "schedulers": {"nav": self.scheduler},
+                 "generators": {"train": self.gen, **{f"env{e}": g for e, g in enumerate(self.env_gens)}}}
         if self.joint is not None:  # the locomotion policy trains too: it, its anchor and its optimiser resume
             j = self.joint
-            return {"models": {"nav": self.policy, "loco": j.policy, "loco_anchor": j.anchor},
-                    "optimizers": {"nav": self.optimizer, "loco": j.optimizer},
-                    "schedulers": {"nav": self.scheduler, "loco": j.scheduler},
-                    "generators": {"train": self.gen, **{f"env{e}": g for e, g in enumerate(self.env_gens)}}}
-        return {"models": {"nav": self.policy}, "optimizers": {"nav": self.optimizer},
-                "schedulers": {"nav": self.scheduler},
-                "generators": {"train": self.gen, **{f"env{e}": g for e, g in enumerate(self.env_gens)}}}
+            state["models"].update(loco=j.policy, loco_anchor=j.anchor)
+            state["optimizers"]["loco"] = j.optimizer
+            state["schedulers"]["loco"] = j.scheduler
+        return state
 
 
 def average_gradients(module: torch.nn.Module, world_size: int) -> None:
