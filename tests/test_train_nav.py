@@ -56,6 +56,31 @@ def test_too_many_robots_fails_clearly(tmp_path):
     assert not (tmp_path / "nav").exists()
 
 
+def test_missing_init_checkpoint_fails_clearly(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "position_exchange", "--n", "2",
+                          "--test", "--init-checkpoint", str(tmp_path / "nope.pt"), "--runs-root", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "nope.pt" in out.stderr
+    assert not (tmp_path / "nav-test").exists()
+
+
+def test_init_checkpoint_starts_from_the_given_policy(tmp_path):
+    """--init-checkpoint default: the run's policy starts at the committed weights (a learning rate of 1e-12 keeps
+    the two --test updates from moving them measurably), not at a fresh initialisation."""
+    from warpswarm.checkpoints import load_nav_policy
+
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "position_exchange", "--n", "2",
+                          "--test", "--init-checkpoint", "default", "--lr", "1e-12", "--lr-min", "1e-13",
+                          "--runs-root", str(tmp_path), "--dump-params", str(tmp_path / "p")],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    dumped = torch.load(tmp_path / "p.rank0.pt")
+    committed = load_nav_policy("default").state_dict()
+    assert dumped.keys() == committed.keys()
+    for k, v in committed.items():
+        assert torch.allclose(dumped[k], v, atol=1e-6), k
+
+
 def test_joint_locomotion_training_updates_both_policies():
     """--no-freeze-loco (Algorithm 1): every S_l = 20 frames the locomotion policy takes one step through the
     rigid-body surrogate; the navigation policy still updates; the anchor stays the starting policy."""

@@ -183,6 +183,10 @@ class NavTrainConfig:
     """Locomotion checkpoint to load: ``default`` = the committed trained policy
     (``warpswarm/assets/policies/loco_go2.pt``), a path, or ``none`` (freshly initialised, robots hold their stance;
     only sensible with --no-freeze-loco)."""
+    init_checkpoint: str | None = None
+    """Navigation checkpoint whose policy weights start a new run (fine-tuning: optimiser and learning-rate schedule
+    start afresh): ``default`` = the committed policy (``warpswarm/assets/policies/nav_go2.pt``), a path, or
+    ``None`` (freshly initialised). Ignored on ``--resume``, which restores the run's own checkpoint."""
     checkpoint_every: int = 50
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
     loss: NavLossConfig = field(default_factory=NavLossConfig)

@@ -363,11 +363,23 @@ def main(argv=None) -> int:
         from warpswarm.checkpoints import load_loco_policy
 
         loco = load_loco_policy(cfg.loco_checkpoint)
+    init_policy = None
+    if cfg.init_checkpoint and cfg.init_checkpoint != "none" and not args.resume:
+        from warpswarm.checkpoints import load_nav_policy
+        from warpswarm.runs import CheckpointNotFoundError
+
+        try:
+            init_policy = load_nav_policy(cfg.init_checkpoint)
+        except CheckpointNotFoundError as e:
+            print(f"error: --init-checkpoint: {e}", file=sys.stderr)
+            return 2
     run = None
     if rank == 0:
         run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
     seed_everything(cfg.seed + rank)  # per-rank seeds; the policy's initial weights use cfg.seed on every rank
     trainer = NavTrainer(cfg, scenes, device, loco=loco, env_offset=rank * envs_here, world_size=world_size)
+    if init_policy is not None:
+        trainer.policy.load_state_dict(init_policy.state_dict())
     start = 0
     if args.resume:
         path = (run.latest_path if rank == 0 else None)
