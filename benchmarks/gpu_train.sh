@@ -3,7 +3,8 @@
 # Each call stays under ~5 minutes and resumes from runs/ (kept between calls on a warm machine; carry it back
 # otherwise); what it made lands in $OUT.
 #
-#   bash benchmarks/gpu_train.sh loco [SECONDS]      # train/loco.py on cuda:0, --resume when a run exists
+#   bash benchmarks/gpu_train.sh loco [SECONDS] [ARGS]  # train/loco.py on cuda:0, --resume when a run exists
+#                                                      (pass --checkpoint-every 50 so a cut call loses little)
 #   bash benchmarks/gpu_train.sh loco-eval           # train/loco.py --eval on the latest checkpoint (96 robots, 20 s)
 #   bash benchmarks/gpu_train.sh nav [SECONDS] [ARGS]  # train/nav.py on cuda:0 with the committed locomotion policy
 set -u
@@ -13,20 +14,24 @@ OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/card.txt" 2>&1
 what=${1:-loco}; budget=${2:-270}; shift 2 2>/dev/null || shift $#
-copy_run() {  # the small files of a run: config, logs, metrics, latest checkpoint
-  mkdir -p "$OUT/$1"
-  for f in config.json metrics.jsonl distill.jsonl distilled.pt; do [ -f "runs/$1/$f" ] && cp "runs/$1/$f" "$OUT/$1/"; done
-  [ -f "runs/$1/checkpoints/latest.pt" ] && cp "runs/$1/checkpoints/latest.pt" "$OUT/$1/latest.pt"
+copy_run() {  # the small files of a run in one archive plus the latest checkpoint ($OUT brings back 8 files at most)
+  (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt; do
+    [ -f "$f" ] && echo "$1/$f"; done))
+  [ -f "runs/$1/checkpoints/latest.pt" ] && cp "runs/$1/checkpoints/latest.pt" "$OUT/$1_latest.pt"
   return 0
 }
 train() {  # train() KIND RUN [ARGS]: train/KIND.py on cuda:0 for $budget s, resuming RUN when it exists
   local kind=$1 run=$2; shift 2
-  local res=""; [ -f "runs/$run/checkpoints/latest.pt" ] && res="--resume"
+  # --resume from the latest checkpoint, or after the distillation from distilled.pt; a run cut before either
+  # starts afresh
+  local res=""
+  if [ -f "runs/$run/checkpoints/latest.pt" ] || [ -f "runs/$run/distilled.pt" ]; then res="--resume"
+  elif [ -d "runs/$run" ]; then res="--force"; fi
   # date stamps around the training process: the wall-clock of this call's share of the run
-  date +%s.%N > "$OUT/${kind}_start.txt"
+  date +%s.%N > "$OUT/${kind}_times.txt"
   timeout "$budget" python3 "train/$kind.py" --run-name "$run" --sim.device cuda:0 $res "$@" > "$OUT/${kind}_train.log" 2>&1
   echo "rc $?" >> "$OUT/${kind}_train.log"
-  date +%s.%N > "$OUT/${kind}_end.txt"
+  date +%s.%N >> "$OUT/${kind}_times.txt"
   tail -c 3000 "$OUT/${kind}_train.log"
   copy_run "$run"
 }

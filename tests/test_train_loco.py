@@ -100,6 +100,27 @@ def test_cli_test_run_and_exact_resume(tmp_path):
         assert torch.equal(v, resumed["models"]["loco"][k]), k
 
 
+def test_resume_after_distillation_starts_from_distilled(tmp_path):
+    """Stopped after the distillation but before the first checkpoint: --resume starts the gradient stage from the
+    run's distilled.pt (here the committed policy put in its place) instead of failing or distilling again."""
+    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.loco_train import main
+
+    args = ["--test", "--runs-root", str(tmp_path)]
+    assert main(args) == 0
+    run = tmp_path / "loco-test"
+    for f in (run / "checkpoints").iterdir():
+        f.unlink()
+    committed = load_loco_policy("default").state_dict()
+    torch.save({"model": committed}, run / "distilled.pt")
+    assert main(args + ["--resume"]) == 0
+    trained = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)
+    assert trained["step"] == 3
+    # three AdamW steps at lr 1e-3 move each weight by at most ~3e-3; a fresh initialisation is ~0.1 away
+    for k, v in committed.items():
+        assert (trained["models"]["loco"][k] - v).abs().max() < 0.01, k
+
+
 def test_train_loco_script_runs_as_subprocess(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "train" / "loco.py"), "--test", "--runs-root", str(tmp_path)],
                          capture_output=True, text=True, timeout=600)

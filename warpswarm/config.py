@@ -272,7 +272,8 @@ class LocoTrainConfig:
     fall_min_height: float = 0.15
     """A robot whose base is lower than this (about half the 0.295 m stance) has fallen and is reset [m]."""
     checkpoint_every: int = 250
-    """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
+    """Write ``latest.pt`` and a periodic ``step_<N>.pt`` every this many optimisation steps (and at the last); a
+    resumed run recomputes the steps after the last one [-]."""
     command_warmup: int = 0
     """Commanded speeds and yaw rates are scaled by min(1, step / command_warmup) (a curriculum; 0 disables) [steps]."""
     init: str = "heuristic"

@@ -531,7 +531,16 @@ def main(argv=None) -> int:
     seed_everything(cfg.seed)
     trainer = LocoTrainer(cfg, device)
     start = 0
-    if args.resume:
+    distilled = run.path / "distilled.pt"
+    if args.resume and not run.latest_path.is_file() and cfg.init == "heuristic" and distilled.is_file():
+        # stopped after the distillation but before the first checkpoint: start the gradient stage from
+        # distilled.pt instead of distilling again (the robots start from fresh resets, so not bit-for-bit)
+        from warpswarm.checkpoints import load_loco_policy
+
+        trainer.policy.load_state_dict(load_loco_policy(distilled).state_dict())
+        trainer.set_anchor()
+        print(f"warpswarm: no checkpoint yet, the gradient stage starts from {distilled}", file=sys.stderr)
+    elif args.resume:
         ckpt = run.load_latest(**trainer.state_objects())
         start = ckpt.step
         load_trainer_extra_state(trainer, ckpt.extra)
