@@ -1,0 +1,36 @@
+# SPDX-License-Identifier: Apache-2.0
+"""benchmarks/profile_loco_update.py: the sections account for the whole update (no timing thresholds)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("profile_loco_update", ROOT / "benchmarks" / "profile_loco_update.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sections_sum_to_the_update_and_json_is_written(tmp_path):
+    mod = _module()
+    out = tmp_path / "p.json"
+    assert mod.main(["--n", "2", "--updates", "2", "--warmup", "1", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["robots"] == 2 and r["updates"] == 2
+    assert r["sim_steps_per_update"] == 20  # one sim_step per control frame of the 20-frame window
+    sections = r["sections_s_per_update"]
+    assert all(v >= 0 for v in sections.values())
+    assert sum(sections.values()) == pytest.approx(r["s_per_update"], rel=1e-6)
+
+
+def test_bad_arguments_exit_with_a_message():
+    mod = _module()
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--n", "0"])
+    assert e.value.code == 2
