@@ -3,32 +3,23 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from scriptload import load_script
 
 from warpswarm.scenes import SPAWN_CLEARANCE, SPAWN_SPACING, Box, find_scene, load_scene, scenes_dir
 
-ROOT = Path(__file__).resolve().parents[1]
 DT = 1.0 / 60.0
 CORNER = (6.0, 0.0)  # where the centre lines of the two legs meet [m]
 EXIT = (6.0, 5.0)  # centre of leg B's open end [m]
 
 
-def _module(name: str, path: Path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope="module")
 def behaviour():
-    return _module("behaviour", ROOT / "benchmarks" / "behaviour.py")
+    return load_script("benchmarks/behaviour.py")
 
 
 @pytest.fixture(scope="module")
@@ -87,13 +78,13 @@ def test_goals_reachable_round_the_corner_not_in_a_straight_line(scene):
 
 
 def test_committed_file_matches_its_generator(scene):
-    generators = _module("scene_generators", scenes_dir() / "generate.py")
+    generators = load_script(scenes_dir() / "generate.py", "scene_generators")
     assert "cornered_passage" in generators.SCENES
     assert generators.SCENES["cornered_passage"]().allclose(scene)
 
 
 def test_experiment_entry_and_table_ignore_behaviour_json(tmp_path):
-    experiments = _module("experiments", ROOT / "benchmarks" / "experiments.py")
+    experiments = load_script("benchmarks/experiments.py")
     assert experiments.EXPERIMENTS["corner"] == [("3", "cornered_passage", 3, None)]
     agg = {"robots_mean": 3.0, "outcomes": {"success": 2, "timeout": 1, "turnover": 0}}
     (tmp_path / "3_ours.json").write_text(json.dumps({"aggregate": agg}))

@@ -1,18 +1,13 @@
 # SPDX-License-Identifier: Apache-2.0
 """The experiment script's result table (benchmarks/experiments.py)."""
 
-import importlib.util
 import json
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from scriptload import load_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("experiments", ROOT / "benchmarks" / "experiments.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/experiments.py")
 
 
 def test_table_rows_sorted_by_setting_with_dotted_names(tmp_path):

@@ -1,12 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """Policies: observation layouts, network shapes and init, command mapping, one optimisation step."""
 
-import importlib.util
 import math
 from pathlib import Path
 
 import pytest
 import torch
+from scriptload import load_script
 
 from warpswarm import policies as P
 
@@ -22,10 +22,7 @@ def device(request):
 
 
 def _load_make_go2():
-    spec = importlib.util.spec_from_file_location("make_go2", MAKE_GO2)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(MAKE_GO2)
 
 
 def test_stance_matches_asset_generator():

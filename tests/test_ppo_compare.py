@@ -1,16 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """benchmarks/ppo_compare.py: sample counts and the first sample at which ours reaches PPO's final reward."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
+from scriptload import load_script
 
-ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("ppo_compare", ROOT / "benchmarks" / "ppo_compare.py")
-pc = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(pc)
+pc = load_script("benchmarks/ppo_compare.py")
 
 
 def test_ours_curve_counts_samples_and_wall_clock():

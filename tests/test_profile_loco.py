@@ -1,20 +1,14 @@
 # SPDX-License-Identifier: Apache-2.0
 """benchmarks/profile_loco_update.py: the sections account for the whole update (no timing thresholds)."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from scriptload import load_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("profile_loco_update", ROOT / "benchmarks" / "profile_loco_update.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/profile_loco_update.py")
 
 
 def test_sections_sum_to_the_update_and_json_is_written(tmp_path):

@@ -3,13 +3,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scriptload import load_script
 
 from warpswarm.scenes import (
     SPAWN_CLEARANCE,
@@ -118,9 +118,7 @@ def test_committed_scene_loads_and_spawns_default(name):
 
 
 def test_committed_scenes_match_generators(tmp_path):
-    spec = importlib.util.spec_from_file_location("scene_generators", scenes_dir() / "generate.py")
-    generators = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(generators)
+    generators = load_script(scenes_dir() / "generate.py", "scene_generators")
     assert set(generators.SCENES) == set(COMMITTED)
     for path in generators.build(None, tmp_path):
         assert load_scene(path).allclose(load_scene(find_scene(path.stem))), path.stem
