@@ -9,7 +9,7 @@ ours from the ``time`` stamps of ``metrics.jsonl`` (first update's duration esti
 its last 10 % of iterations), both curves smoothed by a moving average. With several seeds (``--ours A B C
 --ppo X Y Z``) PPO's final reward is the mean over its runs and the summary gives each of our runs and the mean::
 
-    python benchmarks/ppo_compare.py --ours results/camera/train_ss4_metrics.jsonl --ours-robots 16 \\
+    python benchmarks/ppo_compare.py --ours results/camera/train_ss4_metrics.jsonl.gz --ours-robots 16 \\
         --ppo runs/ppo_exchange16/ppo_metrics.jsonl --out results/ppo/position_exchange
 """
 
@@ -22,12 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from warpswarm.runs import read_metrics_text
+
 
 def _read(path: str) -> list[dict]:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"no metrics file at {p}")
-    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+    return [json.loads(line) for line in read_metrics_text(p).splitlines() if line.strip()]
 
 
 def _smooth(x: np.ndarray, k: int) -> np.ndarray:

@@ -41,3 +41,17 @@ def test_missing_default_style_checkpoint_fails_clearly(tmp_path):
 
     with pytest.raises(CheckpointNotFoundError):
         load_nav_policy(tmp_path / "nope.pt")
+
+
+def test_gzipped_metrics_read_like_plain_ones(tmp_path):
+    import gzip
+
+    from warpswarm.runs import read_metrics
+
+    text = "".join(json.dumps({"step": i, "loss/total": 1.0 / i}) + "\n" for i in range(1, 6)) + '{"step": 6, "lo'
+    (tmp_path / "m.jsonl").write_text(text)
+    with gzip.open(tmp_path / "m.jsonl.gz", "wt") as f:
+        f.write(text)
+    plain = read_metrics(tmp_path / "m.jsonl")
+    assert [r["step"] for r in plain] == [1, 2, 3, 4, 5]
+    assert read_metrics(tmp_path / "m.jsonl.gz") == plain

@@ -41,6 +41,7 @@ Trainer skeleton::
 from __future__ import annotations
 
 import argparse
+import gzip
 import io
 import json
 import logging
@@ -382,10 +383,19 @@ def _to_float(value: Any) -> float:
     return float(value)
 
 
+def read_metrics_text(path: Path | str) -> str:
+    """The text of a metrics file; a name ending in ``.gz`` (how the repository stores large logs) is gunzipped."""
+    path = Path(path)
+    if path.suffix == ".gz":
+        with gzip.open(path, "rt") as f:
+            return f.read()
+    return path.read_text()
+
+
 def read_metrics(path: Path | str) -> list[dict]:
-    """All records of a ``metrics.jsonl`` (a torn last line from a crash is ignored)."""
+    """All records of a ``metrics.jsonl`` or ``metrics.jsonl.gz`` (a torn last line from a crash is ignored)."""
     records = []
-    for line in Path(path).read_text().splitlines():
+    for line in read_metrics_text(path).splitlines():
         try:
             records.append(json.loads(line))
         except json.JSONDecodeError:
