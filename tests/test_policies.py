@@ -249,3 +249,16 @@ def test_quaternion_helpers_against_rotation_matrices():
     torch.testing.assert_close(P.quat_rotate_inverse(q[None], v[None])[0], R.T @ v)
     torch.testing.assert_close(P.wrap_angle(torch.tensor([3 * math.pi / 2, -math.pi])),
                                torch.tensor([-math.pi / 2, -math.pi]))
+
+
+def test_device_constant_is_made_once_and_holds_the_values():
+    import torch
+
+    from warpswarm.policies import device_constant
+
+    a = device_constant(((0.1, 0.2), (0.3, 0.4)), torch.float32, "cpu")
+    b = device_constant([[0.1, 0.2], [0.3, 0.4]], torch.float32, torch.device("cpu"))
+    assert a is b
+    assert torch.equal(a, torch.tensor([[0.1, 0.2], [0.3, 0.4]]))
+    assert device_constant((1, 2), torch.int64, "cpu").dtype == torch.int64
+    assert device_constant((0.1, 0.2), torch.float64, "cpu") is not device_constant((0.1, 0.2), torch.float32, "cpu")

@@ -37,7 +37,7 @@ from typing import NamedTuple
 import torch
 from warpswarm_kernels.legs import FOOT_RADIUS, STANCE_HEIGHT
 
-from warpswarm.policies import quat_rotate
+from warpswarm.policies import device_constant, quat_rotate
 
 __all__ = [
     "LEGS",
@@ -123,7 +123,7 @@ def foot_phases(phase: torch.Tensor, offsets: Sequence[float] = TROT_PHASE_OFFSE
     Returns:
         [n, 4] foot phases in [0, 1).
     """
-    off = torch.as_tensor(offsets, dtype=phase.dtype, device=phase.device)
+    off = device_constant(tuple(offsets), phase.dtype, phase.device)
     return torch.remainder(phase.unsqueeze(-1) + off, 1.0)
 
 
@@ -176,7 +176,7 @@ def hip_positions(base_pos: torch.Tensor, base_quat: torch.Tensor) -> torch.Tens
     Returns:
         [n, 4, 3] [m].
     """
-    offsets = torch.as_tensor(HIP_OFFSETS_BODY, dtype=base_pos.dtype, device=base_pos.device)
+    offsets = device_constant(HIP_OFFSETS_BODY, base_pos.dtype, base_pos.device)
     return base_pos.unsqueeze(1) + quat_rotate(base_quat.unsqueeze(1), offsets.expand(base_pos.shape[0], 4, 3))
 
 

@@ -84,6 +84,7 @@ sensor's 16 x 12 image; the camera model and the normalisation live in :mod:`war
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -217,6 +218,21 @@ def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + math.pi, _TWO_PI) - math.pi
 
 
+@functools.lru_cache(maxsize=256)
+def _constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    return torch.tensor(values, dtype=dtype, device=device)
+
+
+def device_constant(values: Sequence, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
+    """A constant tensor made once per (values, dtype, device) and reused (read-only: never modify it in place).
+
+    Building a small tensor from Python numbers on a CUDA device is a host-to-device copy from pageable memory,
+    which waits for the stream to drain; the per-frame paths (gait, observations, foot positions) use this instead.
+    """
+    key = tuple(tuple(v) if isinstance(v, (list, tuple)) else v for v in values)
+    return _constant(key, dtype, torch.device(device))
+
+
 def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """Rotate vectors by unit quaternions.
 
@@ -335,7 +351,7 @@ def loco_observation(
         [n, 35] float tensor, each field multiplied by its layout scale.
     """
     if stance is None:
-        stance = torch.tensor(STANCE_JOINT_POS, dtype=joint_pos.dtype, device=joint_pos.device)
+        stance = device_constant(STANCE_JOINT_POS, joint_pos.dtype, joint_pos.device)
     angle = _TWO_PI * phase
     parts = (
         torch.stack([torch.sin(angle), torch.cos(angle)], dim=-1),

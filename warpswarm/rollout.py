@@ -52,16 +52,24 @@ def robot_tensors(world: SwarmWorld) -> RobotTensors:
 
 def foot_positions(world: SwarmWorld) -> torch.Tensor:
     """[n, 4, 3] foot-sphere centres in each robot's environment frame [m] (copied from ``state.body_q``)."""
+    from warpswarm.policies import device_constant, quat_rotate
+
     lay = world.layout
     body_q = wp.to_torch(world.state.body_q).view(world.n_robots, lay.bodies_per_robot, 7)
-    idx = torch.tensor(FOOT_BODY_OFFSETS, device=body_q.device)
-    feet = body_q[:, idx, :]
-    from warpswarm.policies import quat_rotate
-
-    offset = torch.tensor([-0.002, 0.0, 0.0], device=body_q.device).expand(feet.shape[0], 4, 3)
+    feet = body_q[:, device_constant(FOOT_BODY_OFFSETS, torch.int64, body_q.device), :]
+    offset = device_constant((-0.002, 0.0, 0.0), body_q.dtype, body_q.device).expand(feet.shape[0], 4, 3)
     centre = feet[..., :3] + quat_rotate(feet[..., 3:], offset)
-    origin = torch.as_tensor(lay.env_origin[lay.robot_env], dtype=centre.dtype, device=centre.device)
-    return centre - origin[:, None, :]
+    return centre - _robot_origins(world, centre.dtype, centre.device)[:, None, :]
+
+
+def _robot_origins(world: SwarmWorld, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """[n, 3] each robot's environment origin, copied to the device once per world (a layout constant)."""
+    cached = getattr(world, "_robot_origins_torch", None)
+    if cached is None or cached.dtype != dtype or cached.device != device:
+        lay = world.layout
+        cached = torch.as_tensor(lay.env_origin[lay.robot_env], dtype=dtype, device=device)
+        world._robot_origins_torch = cached
+    return cached
 
 
 class PolicyDriver:
@@ -122,13 +130,14 @@ class PolicyDriver:
     def nav_inputs(self):
         """(depth [n,1,12,16] normalised, obs [n,9]) for the navigation policy."""
         from warpswarm.camera import NORMALIZE_FAR, NORMALIZE_NEAR
-        from warpswarm.policies import nav_observation, quat_rotate_inverse
+        from warpswarm.policies import device_constant, nav_observation, quat_rotate_inverse
 
         depth = wp.to_torch(self.sensor.render(self.world.state)).unsqueeze(1)
         # warpswarm.camera.normalize_depth's formula, applied to the zero-copy torch view
         depth_n = 3.0 / torch.clamp(depth, min=NORMALIZE_NEAR, max=NORMALIZE_FAR) - 0.6
         r = self.robot
-        up = quat_rotate_inverse(r.quat, torch.tensor([0.0, 0.0, 1.0], device=self.device).expand(r.quat.shape[0], 3))
+        z_axis = device_constant((0.0, 0.0, 1.0), torch.float32, self.device)
+        up = quat_rotate_inverse(r.quat, z_axis.expand(r.quat.shape[0], 3))
         yaw_rate = r.ang_vel_body[:, 2]
         obs = nav_observation(self.target_velocity(), self.max_speed, r.lin_vel, r.yaw, yaw_rate, up)
         return depth_n, obs

@@ -32,6 +32,8 @@ from warpswarm_kernels.legs import (
     THIGH_LENGTH,
 )
 
+from warpswarm.policies import device_constant
+
 _SIDE = (1.0, -1.0, 1.0, -1.0)
 HEADING_GAIN = 2.0
 """Yaw-rate correction per radian of heading error added to the yaw-rate command [1/s]."""
@@ -44,8 +46,8 @@ def leg_fk(q: torch.Tensor) -> torch.Tensor:
     calf); returns [..., 4, 3] [m]. Same chain as :func:`warpswarm_kernels.legs.leg_kernels`."""
     q = q.reshape(*q.shape[:-1], 4, 3)
     hip, thigh, calf = q[..., 0], q[..., 1], q[..., 2]
-    side = torch.tensor(_SIDE, dtype=q.dtype, device=q.device)
-    origin = torch.tensor(HIP_ORIGINS, dtype=q.dtype, device=q.device)
+    side = device_constant(_SIDE, q.dtype, q.device)
+    origin = device_constant(HIP_ORIGINS, q.dtype, q.device)
     t12 = thigh + calf
     x = -THIGH_LENGTH * torch.sin(thigh) + FOOT_SPHERE_OFFSET[0] * torch.cos(t12) - CALF_LENGTH * torch.sin(t12)
     z = -THIGH_LENGTH * torch.cos(thigh) - FOOT_SPHERE_OFFSET[0] * torch.sin(t12) - CALF_LENGTH * torch.cos(t12)
@@ -60,8 +62,8 @@ def leg_ik(feet: torch.Tensor) -> torch.Tensor:
     Knee-backwards branch (calf angle negative), as the Go2 stands. Unreachable points are clamped to the leg's
     reach, so the result is always finite.
     """
-    origin = torch.tensor(HIP_ORIGINS, dtype=feet.dtype, device=feet.device)
-    side = torch.tensor(_SIDE, dtype=feet.dtype, device=feet.device)
+    origin = device_constant(HIP_ORIGINS, feet.dtype, feet.device)
+    side = device_constant(_SIDE, feet.dtype, feet.device)
     rel = feet - origin
     ty, tz = rel[..., 1], rel[..., 2]
     d = side * HIP_TO_THIGH_Y
