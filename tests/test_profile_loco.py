@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""benchmarks/profile_loco_update.py: the sections account for the whole update (no timing thresholds)."""
+"""benchmarks/profile_{loco,nav}_update.py: the sections account for the whole update (no timing thresholds)."""
 
 import json
 
@@ -28,3 +28,21 @@ def test_bad_arguments_exit_with_a_message():
     with pytest.raises(SystemExit) as e:
         mod.main(["--n", "0"])
     assert e.value.code == 2
+
+
+def test_nav_profile_sections_sum_to_the_update(tmp_path):
+    mod = load_script("benchmarks/profile_nav_update.py")
+    out = tmp_path / "n.json"
+    assert mod.main(["--n", "2", "--updates", "1", "--warmup", "1", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["robots"] == 2 and r["scene"] == "fence_exit_radial"
+    assert r["sim_steps_per_update"] == 80  # S_n = 80 simulation frames per navigation update
+    sections = r["sections_s_per_update"]
+    assert all(v >= 0 for v in sections.values())
+    assert sum(sections.values()) == pytest.approx(r["s_per_update"], rel=1e-6)
+
+
+def test_nav_profile_rejects_an_unknown_scene(capsys):
+    mod = load_script("benchmarks/profile_nav_update.py")
+    assert mod.main(["--scene", "nope", "--n", "2"]) == 2
+    assert "unknown scene" in capsys.readouterr().err

@@ -1,0 +1,109 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Where one navigation update's time goes: ``python benchmarks/profile_nav_update.py [--device cuda:0] [--envs 4]
+[--n 96] [--scene fence_exit_radial]``.
+
+Times ``NavTrainer.train_step`` and, inside it, the window rollout split into the simulation steps
+(``SwarmWorld.step``), the depth images and observations (``PolicyDriver.nav_inputs``), the locomotion policy
+(``PolicyDriver.locomotion_step``) and the rest of the rollout (navigation policy, commands, position records);
+then the resets (``SwarmWorld.reset_robots``) and, as what remains, the point-mass surrogate forward and backward,
+losses and optimiser. Each timed section is bracketed by a device synchronisation (as in
+``profile_loco_update.py``), so the total is a little above an unprofiled update; the shares are what this is for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from profile_loco_update import _sync, _wrap  # noqa: E402
+
+
+def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmup: int, sim: dict | None = None
+            ) -> dict:
+    """Run ``warmup`` untimed and ``updates`` timed navigation updates; returns seconds per update by section."""
+    from warpswarm.bench import device_name
+    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.config import NavTrainConfig, SimConfig
+    from warpswarm.nav_train import NavTrainer, build_scenes
+
+    if device == "cpu":
+        import torch
+
+        torch.set_num_threads(1)  # as train/nav.py on the CPU
+    cfg = NavTrainConfig(scene=scene, envs=envs, robots_per_env=robots, opt_steps=warmup + updates,
+                         sim=SimConfig(device=device, **(sim or {})))
+    trainer = NavTrainer(cfg, build_scenes(scene, envs), device, loco=load_loco_policy(cfg.loco_checkpoint))
+    for _ in range(warmup):
+        trainer.train_step()
+    sync = _sync(device)
+    acc: dict[str, float] = collections.defaultdict(float)
+    counts: dict[str, int] = collections.defaultdict(int)
+    for obj, name in ((trainer, "train_step"), (trainer, "rollout"), (trainer.world, "step"),
+                      (trainer.world, "reset_robots"), (trainer.driver, "nav_inputs"),
+                      (trainer.driver, "locomotion_step")):
+        _wrap(obj, name, acc, counts, sync)
+    for _ in range(updates):
+        trainer.train_step()
+    per = collections.defaultdict(float, {k: v / updates for k, v in acc.items()})
+    rollout_rest = per["rollout"] - per["step"] - per["nav_inputs"] - per["locomotion_step"]
+    sections = {
+        "simulation (SwarmWorld.step)": per["step"],
+        "depth images and observations (nav_inputs)": per["nav_inputs"],
+        "locomotion policy (locomotion_step)": per["locomotion_step"],
+        "rest of the rollout (navigation policy, commands, records)": rollout_rest,
+        "resets (reset_robots)": per["reset_robots"],
+        "surrogate forward + backward, losses, optimiser, bookkeeping":
+            per["train_step"] - per["rollout"] - per["reset_robots"],
+    }
+    n = envs * robots
+    return {"device": device_name(device), "scene": scene, "robots": n, "envs": envs, "updates": updates,
+            "warmup": warmup, "sim": sim or {}, "s_per_update": per["train_step"],
+            "robot_steps_per_s": n * cfg.sim_steps_per_opt_step / per["train_step"],
+            "sections_s_per_update": sections, "sim_steps_per_update": counts["step"] / updates}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="benchmarks/profile_nav_update.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--scene", default="fence_exit_radial")
+    parser.add_argument("--n", type=int, default=96, help="robots per environment")
+    parser.add_argument("--envs", type=int, default=1)
+    parser.add_argument("--constraint-solver", default="auto", choices=("auto", "cg", "newton"))
+    parser.add_argument("--iterations", type=int, default=None, help="MuJoCo solver iteration cap")
+    parser.add_argument("--ls-iterations", type=int, default=None, help="MuJoCo line-search iteration cap")
+    parser.add_argument("--updates", type=int, default=10)
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--json", default=None, help="write the result here")
+    args = parser.parse_args(argv)
+    if args.n < 1 or args.envs < 1 or args.updates < 1 or args.warmup < 0:
+        parser.error("--n, --envs and --updates must be >= 1, --warmup >= 0")
+    sim = {"constraint_solver": args.constraint_solver}
+    if args.iterations is not None:
+        sim["iterations"] = args.iterations
+    if args.ls_iterations is not None:
+        sim["ls_iterations"] = args.ls_iterations
+    from warpswarm.scenes import SceneError
+    from warpswarm.world import WorldError
+
+    try:
+        r = profile(args.scene, args.envs, args.n, args.device, args.updates, args.warmup, sim)
+    except (SceneError, WorldError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"{r['device']}, {r['scene']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
+          f"{r['s_per_update'] * 1e3:.1f} ms per update ({r['robot_steps_per_s']:.0f} robot-steps/s)")
+    for name, s in r["sections_s_per_update"].items():
+        print(f"  {s * 1e3:8.1f} ms  {100 * s / r['s_per_update']:5.1f} %  {name}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
