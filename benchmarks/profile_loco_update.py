@@ -86,24 +86,37 @@ def profile(robots: int, envs: int, device: str, updates: int, warmup: int, cons
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/profile_loco_update.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--constraint-solver", default="auto")
+    args = parse_common_args(parser, argv, envs_help="environments (on the GPU: one MuJoCo-Warp world each)",
+                             updates=20, warmup=3)
+    r = profile(args.n, args.envs, args.device, args.updates, args.warmup, args.constraint_solver)
+    report(r, f"{r['device']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
+              f"{r['s_per_update'] * 1e3:.1f} ms per update", args.json)
+    return 0
+
+
+def parse_common_args(parser: argparse.ArgumentParser, argv, *, envs_help: str, updates: int, warmup: int):
+    """Add the options both profilers share (device, robots, environments, updates, warm-up, JSON), parse ``argv``
+    and reject non-positive counts (exit 2)."""
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--n", type=int, default=96, help="robots per environment")
-    parser.add_argument("--envs", type=int, default=1, help="environments (on the GPU: one MuJoCo-Warp world each)")
-    parser.add_argument("--constraint-solver", default="auto")
-    parser.add_argument("--updates", type=int, default=20)
-    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--envs", type=int, default=1, help=envs_help)
+    parser.add_argument("--updates", type=int, default=updates)
+    parser.add_argument("--warmup", type=int, default=warmup)
     parser.add_argument("--json", default=None, help="write the result here")
     args = parser.parse_args(argv)
     if args.n < 1 or args.envs < 1 or args.updates < 1 or args.warmup < 0:
         parser.error("--n, --envs and --updates must be >= 1, --warmup >= 0")
-    r = profile(args.n, args.envs, args.device, args.updates, args.warmup, args.constraint_solver)
-    print(f"{r['device']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
-          f"{r['s_per_update'] * 1e3:.1f} ms per update")
+    return args
+
+
+def report(r: dict, header: str, json_path: str | None) -> None:
+    """Print ``header`` and one line per section (ms and share of the update); write ``r`` to ``json_path``."""
+    print(header)
     for name, s in r["sections_s_per_update"].items():
         print(f"  {s * 1e3:8.1f} ms  {100 * s / r['s_per_update']:5.1f} %  {name}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(r, indent=1))
-    return 0
+    if json_path:
+        Path(json_path).write_text(json.dumps(r, indent=1))
 
 
 if __name__ == "__main__":

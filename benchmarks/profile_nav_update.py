@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from profile_loco_update import _sync, _wrap  # noqa: E402
+from profile_loco_update import _sync, _wrap, parse_common_args, report  # noqa: E402
 
 
 def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmup: int, sim: dict | None = None
@@ -70,19 +69,11 @@ def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmu
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/profile_nav_update.py", description=__doc__.splitlines()[0])
-    parser.add_argument("--device", default="cpu")
     parser.add_argument("--scene", default="fence_exit_radial")
-    parser.add_argument("--n", type=int, default=96, help="robots per environment")
-    parser.add_argument("--envs", type=int, default=1)
     parser.add_argument("--constraint-solver", default="auto", choices=("auto", "cg", "newton"))
     parser.add_argument("--iterations", type=int, default=None, help="MuJoCo solver iteration cap")
     parser.add_argument("--ls-iterations", type=int, default=None, help="MuJoCo line-search iteration cap")
-    parser.add_argument("--updates", type=int, default=10)
-    parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--json", default=None, help="write the result here")
-    args = parser.parse_args(argv)
-    if args.n < 1 or args.envs < 1 or args.updates < 1 or args.warmup < 0:
-        parser.error("--n, --envs and --updates must be >= 1, --warmup >= 0")
+    args = parse_common_args(parser, argv, envs_help="environments (one shared world each)", updates=10, warmup=2)
     sim = {"constraint_solver": args.constraint_solver}
     if args.iterations is not None:
         sim["iterations"] = args.iterations
@@ -96,12 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     except (SceneError, WorldError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"{r['device']}, {r['scene']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
-          f"{r['s_per_update'] * 1e3:.1f} ms per update ({r['robot_steps_per_s']:.0f} robot-steps/s)")
-    for name, s in r["sections_s_per_update"].items():
-        print(f"  {s * 1e3:8.1f} ms  {100 * s / r['s_per_update']:5.1f} %  {name}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(r, indent=1))
+    report(r, f"{r['device']}, {r['scene']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
+              f"{r['s_per_update'] * 1e3:.1f} ms per update ({r['robot_steps_per_s']:.0f} robot-steps/s)", args.json)
     return 0
 
 
