@@ -2,6 +2,8 @@
 """Locomotion training: observation layout, one update on a fixed batch, CLI smoke run, exact resume, NaN
 containment."""
 
+import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -133,3 +135,32 @@ def test_missing_checkpoint_fails_clearly(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "train" / "loco.py"), "--resume", "--runs-root", str(tmp_path)],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 2 and "error:" in out.stderr and "resume" in out.stderr
+
+
+def test_evaluation_writes_json_whose_rmse_splits_into_bias_and_fluctuation(tmp_path):
+    from warpswarm.loco_eval import evaluate_checkpoint
+
+    out = tmp_path / "eval"
+    report = evaluate_checkpoint(None, str(out), robots=2, seconds=3.0, speeds=(1.0,), conditions=("forward",))
+    saved = json.loads((out / "loco_eval.json").read_text())
+    assert (out / "loco_tracking.png").stat().st_size > 5_000
+    r = saved["results"]["forward_1"]
+    assert r == report["results"]["forward_1"]
+    assert r["falls"] == 0 and r["robots"] == 2 and r["command"]["vx"] == 1.0
+    # the committed policy walks forward: the realised mean velocity points along the command
+    assert 0.3 < r["velocity_mean_mps"][0] < 1.5
+    assert r["tracking_bias_mps"] == pytest.approx(math.hypot(r["velocity_mean_mps"][0] - 1.0,
+                                                              r["velocity_mean_mps"][1]))
+    assert r["tracking_rmse_mps"] ** 2 == pytest.approx(r["tracking_bias_mps"] ** 2
+                                                        + r["tracking_fluctuation_mps"] ** 2, rel=1e-6)
+
+
+def test_evaluating_a_missing_checkpoint_exits_2_and_writes_nothing(tmp_path, capsys):
+    from warpswarm.loco_train import main
+
+    out = tmp_path / "eval"
+    assert main(["--eval", str(tmp_path / "nope.pt"), "--eval-out", str(out)]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["--eval", "default", "--eval-out", str(out), "--eval-seconds", "1"]) == 2
+    assert not out.exists()

@@ -4,7 +4,8 @@
 Drives the robots for ``seconds`` at commanded 0.5, 1.0 and 1.5 m/s forward, sideways and turning (forward at that
 speed with a yaw rate of speed / 1.5 rad/s, see :data:`CONDITIONS`) and reports, per condition, the velocity tracking
 RMSE (realised trunk velocity in the yaw frame vs the command, after a 2 s settling time), the yaw-rate error, the
-number of falls (roll or pitch beyond 0.5 rad or trunk below 0.15 m; a fallen robot is counted once and reset) and
+number of falls (roll or pitch beyond 0.5 rad or trunk below 0.15 m; a fallen robot is counted once and reset), the
+RMSE split into the mean velocity's offset from the command (bias) and the spread around it (fluctuation), and
 the joint-torque RMS (PD torque ``kp (q_target - q) - kd qd`` clipped to the effort limits), as JSON, plus a plot
 of commanded vs realised velocity.
 """
@@ -65,7 +66,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             heading = r.yaw.clone()
             frames = int(round(seconds / CONTROL_DT))
             settle = int(round(SETTLE / CONTROL_DT))
-            v_err, w_err, torques, realised = [], [], [], []
+            v_err, w_err, torques, realised, v_tracked = [], [], [], [], []
             fallen_ever = np.zeros(robots, dtype=bool)
             t0 = time.perf_counter()
             for f in range(frames):
@@ -91,14 +92,24 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 if f >= settle:
                     ok = ~fallen_ever
                     v_err.append(((v_yaw - np.array([vx, vy])) ** 2).sum(-1)[ok])
+                    v_tracked.append(v_yaw[ok])
                     w_err.append(((r.ang_vel_body[:, 2].cpu().numpy() - wz) ** 2)[ok])
                     torques.append((np.clip(tau, -EFFORT, EFFORT) ** 2)[ok].ravel())
                 realised.append(v_yaw.mean(0))
             key = f"{name}_{speed:g}"
             cat = (lambda xs: np.concatenate(xs) if xs and sum(len(x) for x in xs) else np.array([np.nan]))
+            rmse = float(np.sqrt(np.mean(cat(v_err))))
+            v_all = np.concatenate(v_tracked) if v_tracked and sum(len(x) for x in v_tracked) else None
+            v_mean = v_all.mean(0) if v_all is not None else np.array([np.nan, np.nan])
+            bias = float(np.linalg.norm(v_mean - np.array([vx, vy])))
             results[key] = {
                 "command": {"vx": vx, "vy": vy, "yaw_rate": wz},
-                "tracking_rmse_mps": float(np.sqrt(np.mean(cat(v_err)))),
+                "tracking_rmse_mps": rmse,
+                # RMSE^2 = bias^2 + fluctuation^2 over the same samples: the mean velocity's offset from the command
+                # and the spread around that mean (gait-frequency sway, robot-to-robot differences)
+                "velocity_mean_mps": [float(v_mean[0]), float(v_mean[1])],
+                "tracking_bias_mps": bias,
+                "tracking_fluctuation_mps": float(np.sqrt(max(rmse * rmse - bias * bias, 0.0))),
                 "yaw_rate_rmse_radps": float(np.sqrt(np.mean(cat(w_err)))),
                 "falls": int(fallen_ever.sum()),
                 "robots": robots,
@@ -138,7 +149,7 @@ def plot_tracking(metrics: dict, path: str | Path) -> None:
 
 
 def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots: int = 96,
-                        seconds: float = 20.0) -> dict:
+                        seconds: float = 20.0, speeds=SPEEDS, conditions=tuple(CONDITIONS)) -> dict:
     """Evaluate a locomotion checkpoint; writes ``loco_eval.json`` and ``loco_tracking.png`` into ``out_dir``."""
     import os
 
@@ -149,13 +160,18 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written
     if device == "cpu":
         torch.set_num_threads(1)
-    metrics = evaluate_policy(policy, robots=robots, seconds=seconds, device=device)
+    metrics = evaluate_policy(policy, robots=robots, seconds=seconds, device=device, speeds=speeds,
+                              conditions=conditions)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # a condition where every robot fell has no tracking samples: null in the JSON, not NaN (a copy: the printout
     # below formats the floats)
-    results = {key: {k: _finite_or_none(v) if isinstance(v, float) else v for k, v in r.items()}
-               for key, r in metrics["results"].items()}
+    def clean(v):
+        if isinstance(v, float):
+            return _finite_or_none(v)
+        return [clean(x) for x in v] if isinstance(v, list) else v
+
+    results = {key: {k: clean(v) for k, v in r.items()} for key, r in metrics["results"].items()}
     report = {"checkpoint": str(ckpt), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
               "seconds": seconds, "results": results}
     tmp = out / "loco_eval.json.tmp"
@@ -163,6 +179,7 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     os.replace(tmp, out / "loco_eval.json")
     plot_tracking(metrics, out / "loco_tracking.png")
     for key, r in metrics["results"].items():
-        print(f"{key:14s} rmse {r['tracking_rmse_mps']:.3f} m/s  yaw-rate rmse {r['yaw_rate_rmse_radps']:.3f} "
+        print(f"{key:14s} rmse {r['tracking_rmse_mps']:.3f} m/s (bias {r['tracking_bias_mps']:.3f}, fluctuation "
+              f"{r['tracking_fluctuation_mps']:.3f})  yaw-rate rmse {r['yaw_rate_rmse_radps']:.3f} "
               f"rad/s  falls {r['falls']}/{r['robots']}  torque rms {r['torque_rms_nm']:.2f} N m")
     return report

@@ -515,10 +515,18 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     cfg = config_from_namespace(LocoTrainConfig, args)
     if args.eval:
-        from warpswarm.loco_eval import evaluate_checkpoint
+        from warpswarm.loco_eval import SETTLE, evaluate_checkpoint
+        from warpswarm.runs import CheckpointNotFoundError
 
-        evaluate_checkpoint(args.eval, args.eval_out, device=resolve_device(cfg.sim.device),
-                            robots=cfg.robots_per_env, seconds=args.eval_seconds)
+        if args.eval_seconds <= SETTLE:
+            print(f"error: --eval-seconds must exceed the {SETTLE:g} s settling time", file=sys.stderr)
+            return 2
+        try:
+            evaluate_checkpoint(args.eval, args.eval_out, device=resolve_device(cfg.sim.device),
+                                robots=cfg.robots_per_env, seconds=args.eval_seconds)
+        except CheckpointNotFoundError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         return 0
     if args.test:
         cfg = dataclasses.replace(cfg, robots_per_env=4, opt_steps=3, checkpoint_every=2,
