@@ -262,3 +262,15 @@ def test_device_constant_is_made_once_and_holds_the_values():
     assert torch.equal(a, torch.tensor([[0.1, 0.2], [0.3, 0.4]]))
     assert device_constant((1, 2), torch.int64, "cpu").dtype == torch.int64
     assert device_constant((0.1, 0.2), torch.float64, "cpu") is not device_constant((0.1, 0.2), torch.float32, "cpu")
+
+
+def test_device_constant_first_made_under_inference_mode_still_works_in_autograd():
+    import torch
+
+    from warpswarm.policies import device_constant
+
+    with torch.inference_mode():
+        device_constant((0.123, 0.456), torch.float32, "cpu")
+    x = torch.ones(2, requires_grad=True)
+    (x * device_constant((0.123, 0.456), torch.float32, "cpu")).sum().backward()
+    assert torch.allclose(x.grad, torch.tensor([0.123, 0.456]))

@@ -220,7 +220,10 @@ def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
 
 @functools.lru_cache(maxsize=256)
 def _constant(values: tuple, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    return torch.tensor(values, dtype=dtype, device=device)
+    # an ordinary tensor even when first asked for under torch.inference_mode (rsl-rl rolls out in it): a cached
+    # inference tensor could not be saved for backward by a later training step
+    with torch.inference_mode(False):
+        return torch.tensor(values, dtype=dtype, device=device)
 
 
 def device_constant(values: Sequence, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
