@@ -59,17 +59,9 @@ def foot_positions(world: SwarmWorld) -> torch.Tensor:
     feet = body_q[:, device_constant(FOOT_BODY_OFFSETS, torch.int64, body_q.device), :]
     offset = device_constant((-0.002, 0.0, 0.0), body_q.dtype, body_q.device).expand(feet.shape[0], 4, 3)
     centre = feet[..., :3] + quat_rotate(feet[..., 3:], offset)
-    return centre - _robot_origins(world, centre.dtype, centre.device)[:, None, :]
-
-
-def _robot_origins(world: SwarmWorld, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
-    """[n, 3] each robot's environment origin, copied to the device once per world (a layout constant)."""
-    cached = getattr(world, "_robot_origins_torch", None)
-    if cached is None or cached.dtype != dtype or cached.device != device:
-        lay = world.layout
-        cached = torch.as_tensor(lay.env_origin[lay.robot_env], dtype=dtype, device=device)
-        world._robot_origins_torch = cached
-    return cached
+    # each robot's environment origin, from the device copies the world keeps for its state kernels
+    origin = wp.to_torch(world.env_origin_wp)[wp.to_torch(world.robot_env_wp).long()]
+    return centre - origin[:, None, :]
 
 
 class PolicyDriver:
