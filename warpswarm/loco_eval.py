@@ -43,6 +43,8 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
     ``policy`` is a :class:`warpswarm.policies.LocoPolicy` or any object with ``act(gait, robot, cmd_vel_yaw,
     cmd_yaw_rate, heading) -> [n, 12] joint targets`` (:class:`warpswarm.trot.TrotController`).
     """
+    if seconds <= SETTLE:
+        raise ValueError(f"the evaluation must last longer than the {SETTLE:g} s settling time (got {seconds:g} s)")
     from warpswarm.gait import TrotGait
     from warpswarm.policies import loco_observation, world_to_yaw_frame, wrap_angle
     from warpswarm.rollout import robot_tensors
@@ -157,7 +159,8 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     from warpswarm.checkpoints import load_loco_policy
     from warpswarm.metrics import _finite_or_none
 
-    policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written
+    policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written (and
+    # evaluate_policy a ValueError for a too-short evaluation)
     if device == "cpu":
         torch.set_num_threads(1)
     metrics = evaluate_policy(policy, robots=robots, seconds=seconds, device=device, speeds=speeds,

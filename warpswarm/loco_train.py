@@ -515,16 +515,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     cfg = config_from_namespace(LocoTrainConfig, args)
     if args.eval:
-        from warpswarm.loco_eval import SETTLE, evaluate_checkpoint
+        from warpswarm.loco_eval import evaluate_checkpoint
         from warpswarm.runs import CheckpointNotFoundError
 
-        if args.eval_seconds <= SETTLE:
-            print(f"error: --eval-seconds must exceed the {SETTLE:g} s settling time", file=sys.stderr)
-            return 2
         try:
             evaluate_checkpoint(args.eval, args.eval_out, device=resolve_device(cfg.sim.device),
                                 robots=cfg.robots_per_env, seconds=args.eval_seconds)
-        except CheckpointNotFoundError as e:
+        except (CheckpointNotFoundError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
         return 0
