@@ -7,6 +7,7 @@
 #                                                      (pass --checkpoint-every 50 so a cut call loses little)
 #   bash benchmarks/gpu_train.sh loco-eval           # train/loco.py --eval on the latest checkpoint (96 robots, 20 s)
 #   bash benchmarks/gpu_train.sh nav [SECONDS] [ARGS]  # train/nav.py on cuda:0 with the committed locomotion policy
+#   RUN=NAME bash benchmarks/gpu_train.sh nav ...     # another run folder than runs/nav_go2 (e.g. a fine-tune)
 set -u
 export PYTHONPATH=/tmp/site:${PYTHONPATH:-}
 export PYTHONWARNINGS=ignore
@@ -52,6 +53,6 @@ json.dump(m['results'], open('$OUT/loco_eval_distilled_forward.json', 'w'), inde
 print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'].items()})
 " 2>&1 | tail -3
     fi ;;
-  nav) train nav nav_go2 "$@" ;;
+  nav) train nav "${RUN:-nav_go2}" "$@" ;;
 esac
 ls -la "$OUT"
