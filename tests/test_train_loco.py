@@ -153,6 +153,28 @@ def test_evaluation_writes_json_whose_rmse_splits_into_bias_and_fluctuation(tmp_
                                                               r["velocity_mean_mps"][1]))
     assert r["tracking_rmse_mps"] ** 2 == pytest.approx(r["tracking_bias_mps"] ** 2
                                                         + r["tracking_fluctuation_mps"] ** 2, rel=1e-6)
+    assert r["tracking_fluctuation_mps"] ** 2 == pytest.approx(r["tracking_robot_spread_mps"] ** 2
+                                                               + r["tracking_sway_mps"] ** 2, rel=1e-6)
+
+
+def test_robot_spread_measures_how_far_each_robots_mean_lies_from_the_swarms():
+    from warpswarm.loco_eval import robot_spread
+
+    # robot 0 walks at 1.2 m/s throughout; robot 1 sways 0.6 / 1.0 m/s around its mean of 0.8 m/s; robot 2 fell at
+    # once (no samples). Swarm mean over the counted samples: 1.0 m/s. Each robot's mean is 0.2 m/s from it.
+    v = np.zeros((4, 3, 2))
+    v[:, 0, 0] = 1.2
+    v[:, 1, 0] = [0.6, 1.0, 0.6, 1.0]
+    v[:, 2, 0] = 9.0
+    ok = np.ones((4, 3), dtype=bool)
+    ok[:, 2] = False
+    assert robot_spread(v, ok, np.array([1.0, 0.0])) == pytest.approx(0.2)
+    # a robot counted in fewer samples weighs less: robot 1 only in its first two
+    ok[2:, 1] = False
+    mean = np.array([(4 * 1.2 + 0.6 + 1.0) / 6, 0.0])
+    want = math.sqrt((4 * (1.2 - mean[0]) ** 2 + 2 * (0.8 - mean[0]) ** 2) / 6)
+    assert robot_spread(v, ok, mean) == pytest.approx(want)
+    assert math.isnan(robot_spread(v, np.zeros((4, 3), dtype=bool), mean))
 
 
 def test_evaluating_a_missing_checkpoint_exits_2_and_writes_nothing(tmp_path, capsys):

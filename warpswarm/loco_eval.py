@@ -5,7 +5,8 @@ Drives the robots for ``seconds`` at commanded 0.5, 1.0 and 1.5 m/s forward, sid
 speed with a yaw rate of speed / 1.5 rad/s, see :data:`CONDITIONS`) and reports, per condition, the velocity tracking
 RMSE (realised trunk velocity in the yaw frame vs the command, after a 2 s settling time), the yaw-rate error, the
 number of falls (roll or pitch beyond 0.5 rad or trunk below 0.15 m; a fallen robot is counted once and reset), the
-RMSE split into the mean velocity's offset from the command (bias) and the spread around it (fluctuation), and
+RMSE split into the mean velocity's offset from the command (bias) and the spread around it (fluctuation, itself
+split into the robots' own mean velocities differing from each other and each robot's sway around its own mean), and
 the joint-torque RMS (PD torque ``kp (q_target - q) - kd qd`` clipped to the effort limits), as JSON, plus a plot
 of commanded vs realised velocity.
 """
@@ -34,6 +35,18 @@ SETTLE = 2.0
 
 KP, KD = 40.0, 1.0
 EFFORT = np.array([23.7, 23.7, 45.43] * 4)
+
+
+def robot_spread(v: np.ndarray, ok: np.ndarray, v_mean: np.ndarray) -> float:
+    """RMS distance of each robot's own mean velocity from the swarm's mean ``v_mean``, weighted by the robot's
+    share of the samples: ``v`` is [frames, robots, 2], ``ok`` [frames, robots] marks the samples that count.
+    Zero when every robot averages the same velocity; NaN without samples."""
+    if v.size == 0 or not ok.any():
+        return float("nan")
+    count = ok.sum(0)
+    used = count > 0
+    per_robot = (v * ok[..., None]).sum(0)[used] / count[used, None]
+    return float(np.sqrt((count[used] * ((per_robot - v_mean) ** 2).sum(-1)).sum() / count.sum()))
 
 
 def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: str = "cpu",
@@ -69,6 +82,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             frames = int(round(seconds / CONTROL_DT))
             settle = int(round(SETTLE / CONTROL_DT))
             v_err, w_err, torques, realised, v_tracked = [], [], [], [], []
+            v_frames, ok_frames = [], []
             fallen_ever = np.zeros(robots, dtype=bool)
             t0 = time.perf_counter()
             for f in range(frames):
@@ -95,6 +109,8 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                     ok = ~fallen_ever
                     v_err.append(((v_yaw - np.array([vx, vy])) ** 2).sum(-1)[ok])
                     v_tracked.append(v_yaw[ok])
+                    v_frames.append(v_yaw)
+                    ok_frames.append(ok.copy())
                     w_err.append(((r.ang_vel_body[:, 2].cpu().numpy() - wz) ** 2)[ok])
                     torques.append((np.clip(tau, -EFFORT, EFFORT) ** 2)[ok].ravel())
                 realised.append(v_yaw.mean(0))
@@ -104,14 +120,19 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             v_all = np.concatenate(v_tracked) if v_tracked and sum(len(x) for x in v_tracked) else None
             v_mean = v_all.mean(0) if v_all is not None else np.array([np.nan, np.nan])
             bias = float(np.linalg.norm(v_mean - np.array([vx, vy])))
+            spread = robot_spread(np.asarray(v_frames), np.asarray(ok_frames), v_mean)
+            fluctuation = float(np.sqrt(max(rmse * rmse - bias * bias, 0.0)))
             results[key] = {
                 "command": {"vx": vx, "vy": vy, "yaw_rate": wz},
                 "tracking_rmse_mps": rmse,
                 # RMSE^2 = bias^2 + fluctuation^2 over the same samples: the mean velocity's offset from the command
-                # and the spread around that mean (gait-frequency sway, robot-to-robot differences)
+                # and the spread around that mean; fluctuation^2 = robot_spread^2 + sway^2: how far each robot's own
+                # mean velocity lies from the swarm's, and each robot's variation around its own mean (gait sway)
                 "velocity_mean_mps": [float(v_mean[0]), float(v_mean[1])],
                 "tracking_bias_mps": bias,
-                "tracking_fluctuation_mps": float(np.sqrt(max(rmse * rmse - bias * bias, 0.0))),
+                "tracking_fluctuation_mps": fluctuation,
+                "tracking_robot_spread_mps": spread,
+                "tracking_sway_mps": float(np.sqrt(max(fluctuation * fluctuation - spread * spread, 0.0))),
                 "yaw_rate_rmse_radps": float(np.sqrt(np.mean(cat(w_err)))),
                 "falls": int(fallen_ever.sum()),
                 "robots": robots,
@@ -183,6 +204,7 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     plot_tracking(metrics, out / "loco_tracking.png")
     for key, r in metrics["results"].items():
         print(f"{key:14s} rmse {r['tracking_rmse_mps']:.3f} m/s (bias {r['tracking_bias_mps']:.3f}, fluctuation "
-              f"{r['tracking_fluctuation_mps']:.3f})  yaw-rate rmse {r['yaw_rate_rmse_radps']:.3f} "
+              f"{r['tracking_fluctuation_mps']:.3f} = robot spread {r['tracking_robot_spread_mps']:.3f} + sway "
+              f"{r['tracking_sway_mps']:.3f})  yaw-rate rmse {r['yaw_rate_rmse_radps']:.3f} "
               f"rad/s  falls {r['falls']}/{r['robots']}  torque rms {r['torque_rms_nm']:.2f} N m")
     return report
