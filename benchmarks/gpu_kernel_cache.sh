@@ -11,20 +11,21 @@
 #
 # Only compiled binaries and their metadata travel (generated sources are left out); Warp rebuilds any module
 # whose binary is missing, so a stale or partial cache costs time, never correctness.
-set -eu
+set -euo pipefail
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
-cache=${WARP_CACHE_PATH:-$HOME/.cache/warp}
+cache=${WARP_CACHE_PATH:-$HOME/.cache/warp}       # the cache to save from / load into
+parts=${DEVCACHE:-$(dirname "$0")/../.devcache}   # where `load` finds the parts
+part_size=${PART_SIZE:-15M}
 case "${1:-}" in
   save)
     [ -d "$cache" ] || { echo "no Warp kernel cache at $cache" >&2; exit 1; }
-    (cd "$(dirname "$cache")" && find "$(basename "$cache")" -type f \
+    (cd "$cache" && find . -type f \
        \( -name '*.cubin' -o -name '*.ptx' -o -name '*.o' -o -name '*.meta' \) -print0 \
-       | tar --null -T - -cf - | xz -T0 -6) | split -b 15M -d - "$OUT/warpcache.tar.xz.part"
+       | tar --null -T - -cf - | xz -T0 -6) | split -b "$part_size" -d - "$OUT/warpcache.tar.xz.part"
     ls -la "$OUT"/warpcache.tar.xz.part* ;;
   load)
-    here=$(dirname "$0")/../.devcache
-    ls "$here"/warpcache.tar.xz.part* > /dev/null 2>&1 || { echo "no cache parts in .devcache" >&2; exit 1; }
-    mkdir -p "$(dirname "$cache")" && cat "$here"/warpcache.tar.xz.part* | xz -d | tar -xf - -C "$(dirname "$cache")"
+    ls "$parts"/warpcache.tar.xz.part* > /dev/null 2>&1 || { echo "no cache parts in $parts" >&2; exit 1; }
+    mkdir -p "$cache" && cat "$parts"/warpcache.tar.xz.part* | xz -d | tar -xf - -C "$cache"
     echo "kernel cache: $(find "$cache" -type f | wc -l) files in $cache" ;;
   *) echo "usage: gpu_kernel_cache.sh save|load" >&2; exit 2 ;;
 esac
