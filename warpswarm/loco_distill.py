@@ -75,7 +75,7 @@ def distill(trainer, iters: int, *, controller=None, lr: float = 1e-3, updates_p
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            mse += float(loss) / updates_per_iter
+            mse += float(loss.detach()) / updates_per_iter
         m = {"distill/mse": mse, "distill/beta": beta, "rate/fall": float(fallen.float().mean()),
              "perf/wall_s": time.perf_counter() - t0}
         history.append(m)
