@@ -81,8 +81,8 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             heading = r.yaw.clone()
             frames = int(round(seconds / CONTROL_DT))
             settle = int(round(SETTLE / CONTROL_DT))
-            v_err, w_err, torques, realised, v_tracked = [], [], [], [], []
-            v_frames, ok_frames = [], []
+            v_err, w_err, torques, realised = [], [], [], []
+            v_frames, ok_frames = [], []  # [frames] of [robots, 2] velocities and [robots] counted-sample masks
             fallen_ever = np.zeros(robots, dtype=bool)
             t0 = time.perf_counter()
             for f in range(frames):
@@ -108,7 +108,6 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 if f >= settle:
                     ok = ~fallen_ever
                     v_err.append(((v_yaw - np.array([vx, vy])) ** 2).sum(-1)[ok])
-                    v_tracked.append(v_yaw[ok])
                     v_frames.append(v_yaw)
                     ok_frames.append(ok.copy())
                     w_err.append(((r.ang_vel_body[:, 2].cpu().numpy() - wz) ** 2)[ok])
@@ -117,10 +116,11 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             key = f"{name}_{speed:g}"
             cat = (lambda xs: np.concatenate(xs) if xs and sum(len(x) for x in xs) else np.array([np.nan]))
             rmse = float(np.sqrt(np.mean(cat(v_err))))
-            v_all = np.concatenate(v_tracked) if v_tracked and sum(len(x) for x in v_tracked) else None
-            v_mean = v_all.mean(0) if v_all is not None else np.array([np.nan, np.nan])
+            v_frames, ok_frames = np.asarray(v_frames), np.asarray(ok_frames)
+            v_all = v_frames[ok_frames]  # the counted samples, frame-major like v_err
+            v_mean = v_all.mean(0) if len(v_all) else np.array([np.nan, np.nan])
             bias = float(np.linalg.norm(v_mean - np.array([vx, vy])))
-            spread = robot_spread(np.asarray(v_frames), np.asarray(ok_frames), v_mean)
+            spread = robot_spread(v_frames, ok_frames, v_mean)
             fluctuation = float(np.sqrt(max(rmse * rmse - bias * bias, 0.0)))
             results[key] = {
                 "command": {"vx": vx, "vy": vy, "yaw_rate": wz},
