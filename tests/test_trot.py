@@ -129,7 +129,7 @@ def test_anchor_term_is_zero_at_the_anchor_and_grows_away_from_it():
     obs = tr.observation()
     q = tr.policy.joint_targets(tr.policy(obs))
     assert float(tr.anchor_loss(q, obs).detach()) == pytest.approx(0.0, abs=1e-12)
-    assert float(tr.anchor_loss(q + 0.1, obs)) == pytest.approx(12 * 0.01, rel=1e-4)
+    assert float(tr.anchor_loss(q + 0.1, obs).detach()) == pytest.approx(12 * 0.01, rel=1e-4)
     none = LocoTrainer(LocoTrainConfig(robots_per_env=2, opt_steps=5, init="none"), "cpu")
     assert none.anchor is None and float(none.anchor_loss(q, obs)) == 0.0
 
