@@ -81,7 +81,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             heading = r.yaw.clone()
             frames = int(round(seconds / CONTROL_DT))
             settle = int(round(SETTLE / CONTROL_DT))
-            v_err, w_err, torques, realised = [], [], [], []
+            w_err, torques, realised = [], [], []
             v_frames, ok_frames = [], []  # [frames] of [robots, 2] velocities and [robots] counted-sample masks
             fallen_ever = np.zeros(robots, dtype=bool)
             t0 = time.perf_counter()
@@ -107,7 +107,6 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 v_yaw = world_to_yaw_frame(r.lin_vel[:, :2], r.yaw).cpu().numpy()
                 if f >= settle:
                     ok = ~fallen_ever
-                    v_err.append(((v_yaw - np.array([vx, vy])) ** 2).sum(-1)[ok])
                     v_frames.append(v_yaw)
                     ok_frames.append(ok.copy())
                     w_err.append(((r.ang_vel_body[:, 2].cpu().numpy() - wz) ** 2)[ok])
@@ -115,10 +114,13 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 realised.append(v_yaw.mean(0))
             key = f"{name}_{speed:g}"
             cat = (lambda xs: np.concatenate(xs) if xs and sum(len(x) for x in xs) else np.array([np.nan]))
-            rmse = float(np.sqrt(np.mean(cat(v_err))))
             v_frames, ok_frames = np.asarray(v_frames), np.asarray(ok_frames)
-            v_all = v_frames[ok_frames]  # the counted samples, frame-major like v_err
-            v_mean = v_all.mean(0) if len(v_all) else np.array([np.nan, np.nan])
+            v_all = v_frames[ok_frames]  # the counted samples, frame-major
+            if len(v_all):
+                rmse = float(np.sqrt(np.mean(((v_all - np.array([vx, vy])) ** 2).sum(-1))))
+                v_mean = v_all.mean(0)
+            else:
+                rmse, v_mean = float("nan"), np.array([np.nan, np.nan])
             bias = float(np.linalg.norm(v_mean - np.array([vx, vy])))
             spread = robot_spread(v_frames, ok_frames, v_mean)
             fluctuation = float(np.sqrt(max(rmse * rmse - bias * bias, 0.0)))
