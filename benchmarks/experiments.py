@@ -34,6 +34,8 @@ EXPERIMENTS = {
     "speed": [(f"{v:.2f}", "circular_fence", 24, v) for v in (0.75, 1.0, 1.25, 1.5)],
     "corner": [("3", "cornered_passage", 3, None)],
 }
+CONTROLLER_METHODS = ("straight", "flocking", "depth_bins")
+METHODS = ("ours", "single", "ppo") + CONTROLLER_METHODS
 COLUMNS = [("outcomes", "success / timeout / turnover"), ("time_to_50_s_mean", "t50 [s]"),
            ("time_to_100_s_mean", "t100 [s]"), ("robot_collisions_mean", "robot contacts"),
            ("min_robot_distance_m_mean", "min robot dist [m]"),
@@ -82,48 +84,74 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--device", default=None)
     parser.add_argument("--out", default=str(ROOT / "results"))
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per finished run)")
     args = parser.parse_args(argv)
+
+    # every choice is checked before the first run, so a typo late in the list costs no hours of simulation
+    settings = [row for row in EXPERIMENTS[args.experiment] if not args.settings or row[0] in args.settings]
+    unknown = sorted(set(args.settings or ()) - {row[0] for row in EXPERIMENTS[args.experiment]})
+    if unknown:
+        choices = ", ".join(row[0] for row in EXPERIMENTS[args.experiment])
+        print(f"error: {args.experiment} has no setting {', '.join(unknown)}; choose from {choices}", file=sys.stderr)
+        return 2
+    for method in args.methods:
+        if method not in METHODS:
+            print(f"error: unknown method {method!r}; choose from {', '.join(METHODS)}", file=sys.stderr)
+            return 2
+    for method, flag in (("single", args.single), ("ppo", args.ppo)):
+        if method in args.methods and not flag:
+            print(f"error: method {method!r} needs --{method} CKPT", file=sys.stderr)
+            return 2
 
     import warp as wp
 
     wp.config.quiet = True
     from warpswarm.evaluate import EvalError, evaluate, plot_evaluation
 
+    # the checkpoints too: a missing one fails here, before any run, not after the runs ahead of it
+    try:
+        from warpswarm.checkpoints import load_nav_policy
+        from warpswarm.runs import CheckpointNotFoundError
+
+        for method, ckpt in (("ours", args.policy), ("single", args.single)):
+            if method in args.methods:
+                load_nav_policy(ckpt)
+        if "ppo" in args.methods:
+            from warpswarm.ppo import load_ppo_actor
+
+            load_ppo_actor(args.ppo)
+    except (CheckpointNotFoundError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
     folder = Path(args.out) / args.experiment
     folder.mkdir(parents=True, exist_ok=True)
-    for setting, scene, n, speed in EXPERIMENTS[args.experiment]:
-        if args.settings and setting not in args.settings:
-            continue
-        for method in args.methods:
-            kw: dict = {"controller": method} if method in ("straight", "flocking", "depth_bins") else {}
-            if method == "ours":
-                kw["policy"] = args.policy
-            elif method == "single":
-                if not args.single:
-                    print("error: method 'single' needs --single CKPT", file=sys.stderr)
-                    return 2
-                kw["policy"] = args.single
-            elif method == "ppo":
-                if not args.ppo:
-                    print("error: method 'ppo' needs --ppo CKPT", file=sys.stderr)
-                    return 2
-                kw["ppo"] = args.ppo
-            elif not kw:
-                print(f"error: unknown method {method!r}", file=sys.stderr)
-                return 2
-            try:
-                result = evaluate(scene, n, seeds=args.seeds, device=args.device, progress=False,
-                                  max_speed=speed, **kw)
-            except EvalError as e:
-                print(f"error: {e}", file=sys.stderr)
-                return 2
-            stem = f"{setting}_{method}"  # settings like "0.5" hold a dot: build the names, not with_suffix
-            tmp = folder / f"{stem}.json.tmp"
-            tmp.write_text(json.dumps({k: v for k, v in result.items() if k != "traces"}, indent=1) + "\n")
-            tmp.replace(folder / f"{stem}.json")
-            plot_evaluation(result, folder / f"{stem}.png")
-            a = result["aggregate"]
-            print(f"{args.experiment} {setting} {method}: {a['outcomes']}", flush=True)
+    runs = [(row, method) for row in settings for method in args.methods]
+    for i, ((setting, scene, n, speed), method) in enumerate(runs):
+        kw: dict = {"controller": method} if method in CONTROLLER_METHODS else {}
+        if method == "ours":
+            kw["policy"] = args.policy
+        elif method == "single":
+            kw["policy"] = args.single
+        elif method == "ppo":
+            kw["ppo"] = args.ppo
+        if not args.no_progress:
+            print(f"[{i + 1}/{len(runs)}] {args.experiment} {setting} {method}: {scene}, {n} robots", file=sys.stderr,
+                  flush=True)
+        try:
+            result = evaluate(scene, n, seeds=args.seeds, device=args.device, progress=not args.no_progress,
+                              max_speed=speed, **kw)
+        except EvalError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        stem = f"{setting}_{method}"  # settings like "0.5" hold a dot: build the names, not with_suffix
+        tmp = folder / f"{stem}.json.tmp"
+        tmp.write_text(json.dumps({k: v for k, v in result.items() if k != "traces"}, indent=1) + "\n")
+        tmp.replace(folder / f"{stem}.json")
+        plot_evaluation(result, folder / f"{stem}.png")
+        a = result["aggregate"]
+        print(f"{args.experiment} {setting} {method}: {a['outcomes']} ({result['config']['wall_s']:.0f} s)",
+              flush=True)
     print(write_table(folder))
     return 0
 

@@ -27,3 +27,16 @@ def test_unknown_single_without_checkpoint_fails(tmp_path):
     mod = _module()
     assert mod.main(["gap", "--methods", "single", "--settings", "0.5", "--out", str(tmp_path)]) == 2
     assert not list((tmp_path / "gap").glob("*.json"))
+
+
+def test_bad_choices_fail_before_any_run(tmp_path, capsys):
+    mod = _module()
+    # an unknown method after a valid one, an unknown setting, a missing checkpoint: exit 2, nothing written
+    assert mod.main(["gap", "--methods", "straight", "nonsense", "--out", str(tmp_path)]) == 2
+    assert "unknown method 'nonsense'" in capsys.readouterr().err
+    assert mod.main(["fence", "--settings", "24", "25", "--methods", "straight", "--out", str(tmp_path)]) == 2
+    assert "no setting 25" in capsys.readouterr().err
+    assert mod.main(["gap", "--methods", "straight", "ours", "--policy", str(tmp_path / "missing.pt"),
+                     "--out", str(tmp_path)]) == 2
+    assert "missing.pt" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("*.json"))
