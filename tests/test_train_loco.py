@@ -157,6 +157,25 @@ def test_evaluation_writes_json_whose_rmse_splits_into_bias_and_fluctuation(tmp_
                                                                + r["tracking_sway_mps"] ** 2, rel=1e-6)
 
 
+def test_evaluation_starts_each_robot_at_its_own_gait_phase():
+    from warpswarm.loco_eval import evaluate_policy
+    from warpswarm.policies import STANCE_JOINT_POS
+
+    class Standing:  # holds the stance pose and records the gait phases it is shown
+        phases = []
+
+        def act(self, gait, robot, cmd_v, cmd_w, heading):
+            self.phases.append(gait.phase.clone())
+            return torch.tensor(STANCE_JOINT_POS).expand(gait.n_robots, 12).contiguous()
+
+    stub = Standing()
+    evaluate_policy(stub, robots=3, seconds=2.1, speeds=(1.0,), conditions=("forward",))
+    first = stub.phases[0]
+    # distinct starting phases, so the robots are distinct samples rather than one trajectory replayed
+    assert len(set(first.tolist())) == 3
+    assert ((first >= 0) & (first < 1)).all()
+
+
 def test_robot_spread_measures_how_far_each_robots_mean_lies_from_the_swarms():
     from warpswarm.loco_eval import robot_spread
 

@@ -8,7 +8,8 @@ number of falls (roll or pitch beyond 0.5 rad or trunk below 0.15 m; a fallen ro
 RMSE split into the mean velocity's offset from the command (bias) and the spread around it (fluctuation, itself
 split into the robots' own mean velocities differing from each other and each robot's sway around its own mean), and
 the joint-torque RMS (PD torque ``kp (q_target - q) - kd qd`` clipped to the effort limits), as JSON, plus a plot
-of commanded vs realised velocity.
+of commanded vs realised velocity. Each robot starts at its own random gait phase (the gait frequency follows the
+command speed, so it is the same for all), so that the robots are distinct samples, not one replayed trajectory.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
         raise ValueError(f"the evaluation must last longer than the {SETTLE:g} s settling time (got {seconds:g} s)")
     from warpswarm.gait import TrotGait
     from warpswarm.policies import loco_observation, world_to_yaw_frame, wrap_angle
-    from warpswarm.rollout import robot_tensors
+    from warpswarm.rollout import foot_positions, robot_tensors
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
     tdev = torch.device(wp.device_to_torch(device))
@@ -76,6 +77,9 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             gen = torch.Generator(device="cpu")
             gen.manual_seed(seed)
             gait = TrotGait(robots, device=tdev, generator=gen if tdev.type == "cpu" else None)
+            # each robot starts at its own random gait phase: the robots start identical and MuJoCo is
+            # deterministic, so with one common phase the swarm would replay one trajectory 96 times
+            gait.reset(random_phase=True, foot_pos=foot_positions(world))
             cmd_v = torch.tensor([vx, vy], device=tdev).expand(robots, 2).contiguous()
             cmd_w = torch.full((robots,), wz, device=tdev)
             heading = r.yaw.clone()
