@@ -183,7 +183,7 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     import os
 
     from warpswarm.bench import device_name
-    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, load_loco_policy, resolve_checkpoint
     from warpswarm.metrics import _finite_or_none
 
     policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written (and
@@ -202,7 +202,10 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
         return [clean(x) for x in v] if isinstance(v, list) else v
 
     results = {key: {k: clean(v) for k, v in r.items()} for key, r in metrics["results"].items()}
-    report = {"checkpoint": str(ckpt), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
+    resolved = resolve_checkpoint(ckpt, DEFAULT_LOCO_CHECKPOINT)
+    if resolved == DEFAULT_LOCO_CHECKPOINT:  # say which file "default" was, as it stood in the package
+        resolved = Path("warpswarm") / resolved.relative_to(DEFAULT_LOCO_CHECKPOINT.parents[2])
+    report = {"checkpoint": str(resolved), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
               "seconds": seconds, "results": results}
     tmp = out / "loco_eval.json.tmp"
     tmp.write_text(json.dumps(report, indent=2) + "\n")
