@@ -6,6 +6,10 @@ Each variant walks 16 robots for 8 s (2 s settling) at 1.0 and 1.5 m/s forward, 
 
     python benchmarks/teacher_sweep.py                       # every variant below
     python benchmarks/teacher_sweep.py stance_lead=0.05 stance_lead=0.04,anchor=0.35
+    python benchmarks/teacher_sweep.py --speeds 1.0 --conditions forward apex_height=0.08 yaw_gain=3
+
+Besides the RMSE and falls, each condition's bias, sway and yaw-rate RMSE (``warpswarm.loco_eval``) are printed:
+the sway within the gait cycle is what a teacher hands down to the distilled policy.
 """
 
 from __future__ import annotations
@@ -19,23 +23,36 @@ VARIANTS = ["", "stance_lead=0.08", "stance_lead=0.06", "stance_lead=0.05", "sta
 
 
 def main(argv=None) -> int:
+    import argparse
+
     import torch
 
     from warpswarm.loco_distill import default_controller
     from warpswarm.loco_eval import evaluate_policy
 
-    for spec in (argv if argv else VARIANTS):
+    parser = argparse.ArgumentParser(prog="benchmarks/teacher_sweep.py", description=__doc__.splitlines()[0])
+    parser.add_argument("variants", nargs="*", help="KEY=VALUE[,KEY=VALUE] settings of the trot controller")
+    parser.add_argument("--speeds", nargs="+", type=float, default=[1.0, 1.5])
+    parser.add_argument("--conditions", nargs="+", default=["forward", "sideways", "turning"],
+                        choices=["forward", "sideways", "turning"])
+    parser.add_argument("--robots", type=int, default=16)
+    parser.add_argument("--seconds", type=float, default=8.0)
+    args = parser.parse_args(argv)
+    for spec in (args.variants or VARIANTS):
         ctl = default_controller(torch.device("cpu"))
-        for item in filter(None, spec.split(",")):
+        for item in filter(None, ("" if spec == "default" else spec).split(",")):
             key, value = item.split("=")
             if not hasattr(ctl, key):
                 print(f"unknown controller setting {key!r}", file=sys.stderr)
                 return 2
             setattr(ctl, key, float(value))
-        m = evaluate_policy(ctl, robots=16, seconds=8, device="cpu", speeds=(1.0, 1.5),
-                            conditions=("forward", "sideways", "turning"))
-        out = {k: [round(v["tracking_rmse_mps"], 3), v["falls"]] for k, v in m["results"].items()}
-        print(json.dumps({"variant": spec or "default", "rmse_falls": out}), flush=True)
+        m = evaluate_policy(ctl, robots=args.robots, seconds=args.seconds, device="cpu", speeds=tuple(args.speeds),
+                            conditions=tuple(args.conditions))
+        r3 = (lambda v: None if v is None or v != v else round(v, 3))
+        out = {k: [r3(v["tracking_rmse_mps"]), v["falls"]] for k, v in m["results"].items()}
+        detail = {k: {"bias": r3(v["tracking_bias_mps"]), "sway": r3(v["tracking_sway_mps"]),
+                      "yaw_rate": r3(v["yaw_rate_rmse_radps"])} for k, v in m["results"].items()}
+        print(json.dumps({"variant": spec or "default", "rmse_falls": out, "detail": detail}), flush=True)
     return 0
 
 

@@ -89,6 +89,55 @@ def _drive(controller_or_policy, *, seconds: float, speed: float, robots: int = 
 
 
 @pytest.mark.slow
+def test_slow_settings_hold_below_slow_until_and_blend_into_the_fast_ones():
+    from warpswarm.gait import TrotGait
+    from warpswarm.loco_distill import default_controller
+    from warpswarm.trot import STANCE_POSE
+
+    gen = torch.Generator().manual_seed(3)
+    n = 3
+    gait = TrotGait(n, freq_range=(2.0, 2.0))
+    gait.phase[:] = torch.tensor([0.1, 0.3, 0.7])
+    q = torch.tensor(STANCE_POSE, dtype=torch.float32).reshape(12).expand(n, 12) + 0.05 * torch.randn(n, 12,
+                                                                                                     generator=gen)
+    vel = torch.tensor([[0.8, 0.05], [0.7, -0.1], [0.9, 0.0]])
+    yaw_rate, rp = torch.tensor([0.4, -0.3, 0.2]), torch.zeros(n, 2)
+
+    def targets(ctl, speed):
+        cmd = torch.tensor([[speed, 0.0]]).expand(n, 2)
+        return ctl.targets(gait, cmd, torch.zeros(n), vel, yaw_rate, q, rp)
+
+    def fixed(yaw_gain, stance_lead):
+        ctl = default_controller("cpu")
+        ctl.yaw_gain, ctl.stance_lead = yaw_gain, stance_lead
+        return ctl
+
+    sched = default_controller("cpu")
+    sched.slow_yaw_gain, sched.slow_stance_lead = 6.0, 0.065
+    fast = (sched.yaw_gain, sched.stance_lead)
+    # at and below slow_until the slow values act, from fast_from on the usual ones, in between neither
+    for speed in (0.5, 1.0):
+        torch.testing.assert_close(targets(sched, speed), targets(fixed(6.0, 0.065), speed))
+    for speed in (1.5, 1.8):
+        torch.testing.assert_close(targets(sched, speed), targets(fixed(*fast), speed))
+    mid = targets(sched, 1.25)
+    blend = targets(fixed(0.5 * (6.0 + fast[0]), 0.5 * (0.065 + fast[1])), 1.25)
+    torch.testing.assert_close(mid, blend)
+    assert not torch.allclose(mid, targets(fixed(*fast), 1.25))
+    # unset slow values leave the controller as it was
+    torch.testing.assert_close(targets(default_controller("cpu"), 0.5), targets(fixed(*fast), 0.5))
+    with pytest.raises(ValueError, match="slow_until"):
+        TrotController(slow_until=1.5, fast_from=1.0)
+
+
+def test_teacher_settings_of_the_training_config_are_checked():
+    from warpswarm.config import LocoTrainConfig
+
+    with pytest.raises(ValueError, match="teacher_slow_yaw_gain"):
+        LocoTrainConfig(teacher_slow_yaw_gain=-1.0)
+    assert LocoTrainConfig(teacher_slow_stance_lead=0.065).teacher_slow_stance_lead == 0.065
+
+
 def test_trot_controller_walks_forward():
     from warpswarm.loco_distill import default_controller
 

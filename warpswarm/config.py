@@ -284,6 +284,14 @@ class LocoTrainConfig:
     distill_max_speed: float = 1.5
     """Commanded speeds during distillation are capped here [m/s] (the controller walks up to 1.5 m/s since its
     stance feedback lead is 0.05 s; with 0.08 s it fell above ~1.2 m/s)."""
+    teacher_slow_yaw_gain: float | None = None
+    """With ``init = heuristic``: the trot controller's yaw-rate feedback gain at commanded speeds up to 1 m/s,
+    blending into its 1.0 at 1.5 m/s (``TrotController.slow_yaw_gain``; ``None``: 1.0 at every speed). 6 with
+    ``teacher_slow_stance_lead`` 0.065 halves the controller's yaw wobble and tracks 1 m/s at 0.095 m/s RMSE
+    (results/loco/teacher_sweep.md) [-]."""
+    teacher_slow_stance_lead: float | None = None
+    """With ``init = heuristic``: the controller's stance feedback lead up to 1 m/s, blending into its 0.05 s at
+    1.5 m/s (``TrotController.slow_stance_lead``; ``None``: 0.05 s at every speed) [s]."""
     anchor_weight: float = 100.0
     """With ``init = heuristic``: weight of the squared distance [1/rad^2] between the policy's joint offsets and
     the distilled policy's on each window's observations, added to the surrogate loss (a trust region that keeps
@@ -311,6 +319,10 @@ class LocoTrainConfig:
             raise ValueError(f"betas must lie in [0, 1), got {self.betas}")
         if self.lr_min > self.lr:
             raise ValueError(f"lr_min ({self.lr_min}) must not exceed lr ({self.lr})")
+        for name in ("teacher_slow_yaw_gain", "teacher_slow_stance_lead"):
+            value = getattr(self, name)
+            if value is not None and not value >= 0:
+                raise ValueError(f"{name} must be >= 0 or None, got {value}")
 
     @property
     def robots(self) -> int:

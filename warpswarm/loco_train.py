@@ -479,7 +479,12 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
             bar.update(1)
             bar.set_postfix(mse=f"{m['distill/mse']:.4f}", falls=f"{m['rate/fall']:.3f}")
 
-        distill(trainer, iters, progress=progress)
+        from warpswarm.loco_distill import default_controller
+
+        teacher = default_controller(trainer.device)
+        teacher.slow_yaw_gain = cfg.teacher_slow_yaw_gain
+        teacher.slow_stance_lead = cfg.teacher_slow_stance_lead
+        distill(trainer, iters, controller=teacher, progress=progress)
     bar.close()
     trainer.cfg = cfg
     trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))

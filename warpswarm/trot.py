@@ -93,14 +93,25 @@ class TrotController:
         lead: The targets are those of this much later in the gait cycle (the PD-driven legs lag the targets) [s].
         x_shift: ``None``: the nominal footholds are the stance-pose feet; a number: they sit under the hip joints,
             shifted by this in x [m].
+        slow_yaw_gain, slow_stance_lead: ``yaw_gain`` and ``stance_lead`` for commanded speeds up to ``slow_until``;
+            between ``slow_until`` and ``fast_from`` they blend linearly into ``yaw_gain`` / ``stance_lead``, which
+            hold from ``fast_from`` on. ``None``: one value at every speed. (A strong yaw-rate feedback and a longer
+            stance lead halve the yaw wobble and sway at 0.5-1 m/s but topple robots at 1.5 m/s:
+            results/loco/teacher_sweep.md.)
+        slow_until, fast_from: Commanded speeds bounding the blend [m/s].
         device: torch device.
     """
 
     def __init__(self, *, stance_push: float = 0.03, apex_height: float = 0.08, gain: float = 0.17,
                  x_shift: float | None = None, vel_gain: float = 0.0, yaw_gain: float = 0.0, lead: float = 0.0,
                  stance_lead: float | None = None, anchor: float = 0.0, attitude_gain: float = 0.0,
-                 x_offset: float = 0.0, max_dv: float | None = None,
+                 x_offset: float = 0.0, max_dv: float | None = None, slow_yaw_gain: float | None = None,
+                 slow_stance_lead: float | None = None, slow_until: float = 1.0, fast_from: float = 1.5,
                  device: torch.device | str = "cpu") -> None:
+        if not 0.0 <= slow_until < fast_from:
+            raise ValueError(f"need 0 <= slow_until < fast_from, got {slow_until}, {fast_from}")
+        if slow_stance_lead is not None and stance_lead is None:
+            raise ValueError("slow_stance_lead blends into stance_lead: give stance_lead too")
         self.device = torch.device(device)
         stance = torch.tensor(STANCE_POSE, dtype=torch.float32, device=self.device).reshape(12)
         self.nominal = leg_fk(stance)  # [4, 3]
@@ -117,6 +128,18 @@ class TrotController:
         self.anchor = float(anchor)
         self.attitude_gain = float(attitude_gain)
         self.max_dv = max_dv
+        self.slow_yaw_gain = slow_yaw_gain
+        self.slow_stance_lead = slow_stance_lead
+        self.slow_until = float(slow_until)
+        self.fast_from = float(fast_from)
+
+    def _by_speed(self, slow: float | None, fast: float, speed: torch.Tensor):
+        """``fast`` where no slow value is set; else per robot, ``slow`` up to ``slow_until`` blending into
+        ``fast`` at ``fast_from`` ([n] tensor)."""
+        if slow is None:
+            return fast
+        t = ((speed - self.slow_until) / (self.fast_from - self.slow_until)).clamp(0.0, 1.0)
+        return float(slow) + (float(fast) - float(slow)) * t
 
     def targets(self, gait, cmd_vel_body: torch.Tensor, cmd_yaw_rate: torch.Tensor,
                 vel_body: torch.Tensor, yaw_rate: torch.Tensor | None = None,
@@ -131,9 +154,11 @@ class TrotController:
             yaw_rate: [n] realised yaw rate [rad/s] (for ``yaw_gain``).
         """
         nom = self.nominal.unsqueeze(0)  # [1, 4, 3]
+        speed = cmd_vel_body.norm(dim=-1)
         w = cmd_yaw_rate
-        if yaw_rate is not None and self.yaw_gain:
-            w = w + self.yaw_gain * (cmd_yaw_rate - yaw_rate)
+        yaw_gain = self._by_speed(self.slow_yaw_gain, self.yaw_gain, speed)
+        if yaw_rate is not None and (self.yaw_gain or self.slow_yaw_gain):
+            w = w + yaw_gain * (cmd_yaw_rate - yaw_rate)
         w = w[:, None]
         dv = (1.0 + self.vel_gain) * (cmd_vel_body - vel_body)
         if self.max_dv is not None:
@@ -154,7 +179,10 @@ class TrotController:
         xy_stance = nom[..., :2] - stride * (u[..., None] - 0.5)
         if self.stance_lead is not None:
             # feedback form: a little behind where the foot is now, so the PD drives it backwards at about foot_v
-            fb = leg_fk(joint_q)[..., :2] - foot_v * self.stance_lead
+            stance_lead = self._by_speed(self.slow_stance_lead, self.stance_lead, speed)
+            if torch.is_tensor(stance_lead):
+                stance_lead = stance_lead[:, None, None]
+            fb = leg_fk(joint_q)[..., :2] - foot_v * stance_lead
             xy_stance = self.anchor * xy_stance + (1.0 - self.anchor) * fb
             # a foot in the air (spawn drop, stumble) is not carried backwards by the feedback past its stroke
             reach = 0.6 * stride.abs() + 0.03
