@@ -6,7 +6,7 @@ Each variant walks 16 robots for 8 s (2 s settling) at 1.0 and 1.5 m/s forward, 
 
     python benchmarks/teacher_sweep.py                       # every variant below
     python benchmarks/teacher_sweep.py stance_lead=0.05 stance_lead=0.04,anchor=0.35
-    python benchmarks/teacher_sweep.py --speeds 1.0 --conditions forward apex_height=0.08 yaw_gain=3
+    python benchmarks/teacher_sweep.py default yaw_gain=6 --speeds 1.0 --conditions forward   # variants first
 
 Besides the RMSE and falls, each condition's bias, sway and yaw-rate RMSE (``warpswarm.loco_eval``) are printed:
 the sway within the gait cycle is what a teacher hands down to the distilled policy.
