@@ -40,12 +40,20 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     for spec in (args.variants or VARIANTS):
         ctl = default_controller(torch.device("cpu"))
-        for item in filter(None, ("" if spec == "default" else spec).split(",")):
-            key, value = item.split("=")
+        for item in filter(None, spec.split(",")):
+            if item == "default":
+                continue
+            key, eq, value = item.partition("=")
             if not hasattr(ctl, key):
                 print(f"unknown controller setting {key!r}", file=sys.stderr)
                 return 2
-            setattr(ctl, key, float(value))
+            try:
+                if not eq:
+                    raise ValueError
+                setattr(ctl, key, float(value))
+            except ValueError:
+                print(f"setting {key!r} needs a number, got {value!r}", file=sys.stderr)
+                return 2
         m = evaluate_policy(ctl, robots=args.robots, seconds=args.seconds, device="cpu", speeds=tuple(args.speeds),
                             conditions=tuple(args.conditions))
         r3 = (lambda v: None if v is None or v != v else round(v, 3))
