@@ -205,3 +205,14 @@ def test_evaluating_a_missing_checkpoint_exits_2_and_writes_nothing(tmp_path, ca
     assert not out.exists()
     assert main(["--eval", "default", "--eval-out", str(out), "--eval-seconds", "1"]) == 2
     assert not out.exists()
+
+
+def test_evaluation_cli_runs_only_the_asked_commands(tmp_path):
+    from warpswarm.loco_train import main
+
+    out = tmp_path / "eval"
+    assert main(["--eval", "default", "--eval-out", str(out), "--robots-per-env", "2", "--eval-seconds", "2.5",
+                 "--eval-speeds", "1.0", "--eval-conditions", "forward"]) == 0
+    saved = json.loads((out / "loco_eval.json").read_text())
+    assert list(saved["results"]) == ["forward_1"]
+    assert saved["checkpoint"] == "warpswarm/assets/policies/loco_go2.pt"

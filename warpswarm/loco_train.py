@@ -517,6 +517,10 @@ def main(argv=None) -> int:
                         help="evaluate a checkpoint instead of training (see warpswarm.loco_eval)")
     parser.add_argument("--eval-out", default="results/loco", help="folder for the evaluation JSON and plot")
     parser.add_argument("--eval-seconds", type=float, default=20.0)
+    parser.add_argument("--eval-speeds", type=float, nargs="+", default=[0.5, 1.0, 1.5],
+                        help="commanded speeds of the evaluation [m/s]")
+    parser.add_argument("--eval-conditions", nargs="+", default=["forward", "sideways", "turning"],
+                        choices=["forward", "sideways", "turning"], help="commands of the evaluation")
     args = parser.parse_args(argv)
     cfg = config_from_namespace(LocoTrainConfig, args)
     if args.eval:
@@ -525,7 +529,8 @@ def main(argv=None) -> int:
 
         try:
             evaluate_checkpoint(args.eval, args.eval_out, device=resolve_device(cfg.sim.device),
-                                robots=cfg.robots_per_env, seconds=args.eval_seconds)
+                                robots=cfg.robots_per_env, seconds=args.eval_seconds,
+                                speeds=tuple(args.eval_speeds), conditions=tuple(args.eval_conditions))
         except (CheckpointNotFoundError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
