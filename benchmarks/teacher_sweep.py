@@ -29,6 +29,7 @@ def main(argv=None) -> int:
 
     from warpswarm.loco_distill import default_controller
     from warpswarm.loco_eval import evaluate_policy
+    from warpswarm.metrics import _finite_or_none
 
     parser = argparse.ArgumentParser(prog="benchmarks/teacher_sweep.py", description=__doc__.splitlines()[0])
     parser.add_argument("variants", nargs="*", help="KEY=VALUE[,KEY=VALUE] settings of the trot controller")
@@ -56,7 +57,7 @@ def main(argv=None) -> int:
                 return 2
         m = evaluate_policy(ctl, robots=args.robots, seconds=args.seconds, device="cpu", speeds=tuple(args.speeds),
                             conditions=tuple(args.conditions))
-        r3 = (lambda v: None if v is None or v != v else round(v, 3))
+        r3 = (lambda v: None if (x := _finite_or_none(v)) is None else round(x, 3))  # NaN (all fell): null
         out = {k: [r3(v["tracking_rmse_mps"]), v["falls"]] for k, v in m["results"].items()}
         detail = {k: {"bias": r3(v["tracking_bias_mps"]), "sway": r3(v["tracking_sway_mps"]),
                       "yaw_rate": r3(v["yaw_rate_rmse_radps"])} for k, v in m["results"].items()}

@@ -112,8 +112,7 @@ def test_slow_settings_hold_below_slow_until_and_blend_into_the_fast_ones():
         ctl.yaw_gain, ctl.stance_lead = yaw_gain, stance_lead
         return ctl
 
-    sched = default_controller("cpu")
-    sched.slow_yaw_gain, sched.slow_stance_lead = 6.0, 0.065
+    sched = default_controller("cpu", slow_yaw_gain=6.0, slow_stance_lead=0.065)
     fast = (sched.yaw_gain, sched.stance_lead)
     # at and below slow_until the slow values act, from fast_from on the usual ones, in between neither
     for speed in (0.5, 1.0):

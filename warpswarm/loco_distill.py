@@ -23,13 +23,15 @@ def controller_targets(trainer, controller) -> torch.Tensor:
                           trainer.cmd.heading)
 
 
-def default_controller(device) -> "TrotController":  # noqa: F821
+def default_controller(device, **overrides) -> "TrotController":  # noqa: F821
     """The controller settings used for ``--init heuristic`` (tuned on 8 robots at 0-1 m/s; the stance feedback
-    lead of 0.05 s from ``benchmarks/teacher_sweep.py``, results/loco/teacher_sweep.md)."""
+    lead of 0.05 s from ``benchmarks/teacher_sweep.py``, results/loco/teacher_sweep.md); ``overrides`` replace
+    any of them (e.g. ``slow_yaw_gain``, :class:`warpswarm.trot.TrotController`)."""
     from warpswarm.trot import TrotController
 
-    return TrotController(stance_push=0.03, apex_height=0.13, gain=0.17, x_shift=None, vel_gain=0.5, yaw_gain=1.0,
-                          lead=0.03, stance_lead=0.05, anchor=0.2, attitude_gain=2.0, max_dv=0.3, device=device)
+    settings = dict(stance_push=0.03, apex_height=0.13, gain=0.17, x_shift=None, vel_gain=0.5, yaw_gain=1.0,
+                    lead=0.03, stance_lead=0.05, anchor=0.2, attitude_gain=2.0, max_dv=0.3)
+    return TrotController(**{**settings, **overrides}, device=device)
 
 
 def distill(trainer, iters: int, *, controller=None, lr: float = 1e-3, updates_per_iter: int = 8,

@@ -186,7 +186,8 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, load_loco_policy, resolve_checkpoint
     from warpswarm.metrics import _finite_or_none
 
-    policy = load_loco_policy(ckpt)  # raises CheckpointNotFoundError before anything is written (and
+    path = resolve_checkpoint(ckpt, DEFAULT_LOCO_CHECKPOINT)
+    policy = load_loco_policy(path)  # raises CheckpointNotFoundError before anything is written (and
     # evaluate_policy a ValueError for a too-short evaluation)
     if device == "cpu":
         torch.set_num_threads(1)
@@ -202,10 +203,9 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
         return [clean(x) for x in v] if isinstance(v, list) else v
 
     results = {key: {k: clean(v) for k, v in r.items()} for key, r in metrics["results"].items()}
-    resolved = resolve_checkpoint(ckpt, DEFAULT_LOCO_CHECKPOINT)
-    if resolved == DEFAULT_LOCO_CHECKPOINT:  # say which file "default" was, as it stood in the package
-        resolved = Path("warpswarm") / resolved.relative_to(DEFAULT_LOCO_CHECKPOINT.parents[2])
-    report = {"checkpoint": str(resolved), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
+    if path == DEFAULT_LOCO_CHECKPOINT:  # say which file "default" was: warpswarm/assets/policies/loco_go2.pt
+        path = path.relative_to(DEFAULT_LOCO_CHECKPOINT.parents[3])
+    report = {"checkpoint": str(path), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
               "seconds": seconds, "results": results}
     tmp = out / "loco_eval.json.tmp"
     tmp.write_text(json.dumps(report, indent=2) + "\n")

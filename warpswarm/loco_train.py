@@ -481,9 +481,8 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
 
         from warpswarm.loco_distill import default_controller
 
-        teacher = default_controller(trainer.device)
-        teacher.slow_yaw_gain = cfg.teacher_slow_yaw_gain
-        teacher.slow_stance_lead = cfg.teacher_slow_stance_lead
+        teacher = default_controller(trainer.device, slow_yaw_gain=cfg.teacher_slow_yaw_gain,
+                                     slow_stance_lead=cfg.teacher_slow_stance_lead)
         distill(trainer, iters, controller=teacher, progress=progress)
     bar.close()
     trainer.cfg = cfg
