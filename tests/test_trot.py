@@ -129,12 +129,52 @@ def test_slow_settings_hold_below_slow_until_and_blend_into_the_fast_ones():
         TrotController(slow_until=1.5, fast_from=1.0)
 
 
+
+def test_forward_only_slow_settings_act_on_forward_commands_only():
+    from warpswarm.gait import TrotGait
+    from warpswarm.loco_distill import default_controller
+    from warpswarm.trot import STANCE_POSE
+
+    gen = torch.Generator().manual_seed(4)
+    n = 2
+    gait = TrotGait(n, freq_range=(2.0, 2.0))
+    gait.phase[:] = torch.tensor([0.2, 0.6])
+    q = torch.tensor(STANCE_POSE, dtype=torch.float32).reshape(12).expand(n, 12) + 0.05 * torch.randn(n, 12,
+                                                                                                     generator=gen)
+    vel, yaw_rate, rp = torch.tensor([[0.3, 0.6], [0.5, 0.1]]), torch.tensor([0.5, -0.4]), torch.zeros(n, 2)
+
+    def targets(ctl, cmd):
+        return ctl.targets(gait, torch.tensor(cmd).expand(n, 2), torch.zeros(n), vel, yaw_rate, q, rp)
+
+    def fixed(yaw_gain, stance_lead):
+        ctl = default_controller("cpu")
+        ctl.yaw_gain, ctl.stance_lead = yaw_gain, stance_lead
+        return ctl
+
+    fwd = default_controller("cpu", slow_yaw_gain=6.0, slow_stance_lead=0.065, slow_forward_only=True)
+    fast = (fwd.yaw_gain, fwd.stance_lead)
+    # straight ahead (and standing) the slow values, sideways and backwards the usual ones
+    torch.testing.assert_close(targets(fwd, [0.8, 0.0]), targets(fixed(6.0, 0.065), [0.8, 0.0]))
+    torch.testing.assert_close(targets(fwd, [0.0, 0.0]), targets(fixed(6.0, 0.065), [0.0, 0.0]))
+    for cmd in ([0.0, 0.8], [0.0, -0.8], [-0.8, 0.0]):
+        torch.testing.assert_close(targets(fwd, cmd), targets(fixed(*fast), cmd))
+    # at 60 degrees the forward share is cos^2 = 1/4 of the slow values
+    c, s = 0.8 * math.cos(math.pi / 3), 0.8 * math.sin(math.pi / 3)
+    share = 0.25
+    blend = fixed(fast[0] + share * (6.0 - fast[0]), fast[1] + share * (0.065 - fast[1]))
+    torch.testing.assert_close(targets(fwd, [c, s]), targets(blend, [c, s]))
+    # without the flag the same sideways command gets the slow values
+    every = default_controller("cpu", slow_yaw_gain=6.0, slow_stance_lead=0.065)
+    torch.testing.assert_close(targets(every, [0.0, 0.8]), targets(fixed(6.0, 0.065), [0.0, 0.8]))
+
 def test_teacher_settings_of_the_training_config_are_checked():
     from warpswarm.config import LocoTrainConfig
 
     with pytest.raises(ValueError, match="teacher_slow_yaw_gain"):
         LocoTrainConfig(teacher_slow_yaw_gain=-1.0)
     assert LocoTrainConfig(teacher_slow_stance_lead=0.065).teacher_slow_stance_lead == 0.065
+    with pytest.raises(ValueError, match="distill_updates_per_iter"):
+        LocoTrainConfig(distill_updates_per_iter=0)
 
 
 def test_trot_controller_walks_forward():

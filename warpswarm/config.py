@@ -281,6 +281,9 @@ class LocoTrainConfig:
     distillation of the model-based trot controller, :mod:`warpswarm.loco_distill`)."""
     distill_iters: int = 400
     """DAgger iterations (one 20-frame window each) for ``init = heuristic`` [-]."""
+    distill_updates_per_iter: int = 8
+    """Regression updates (batches of 2,048 from the DAgger buffer) after each distillation window [-]. With the slow
+    teacher (below) 32 halved the final fit error against 8 (README, locomotion)."""
     distill_max_speed: float = 1.5
     """Commanded speeds during distillation are capped here [m/s] (the controller walks up to 1.5 m/s since its
     stance feedback lead is 0.05 s; with 0.08 s it fell above ~1.2 m/s)."""
@@ -292,6 +295,10 @@ class LocoTrainConfig:
     teacher_slow_stance_lead: float | None = None
     """With ``init = heuristic``: the controller's stance feedback lead up to 1 m/s, blending into its 0.05 s at
     1.5 m/s (``TrotController.slow_stance_lead``; ``None``: 0.05 s at every speed) [s]."""
+    teacher_slow_forward_only: bool = False
+    """With the two settings above: apply them in proportion to the forward share of the command, (max(vx, 0) /
+    |v|)^2, so sideways and backward commands get the usual teacher (``TrotController.slow_forward_only``; a policy
+    distilled from the slow teacher at every heading stopped walking sideways: README, locomotion)."""
     anchor_weight: float = 100.0
     """With ``init = heuristic``: weight of the squared distance [1/rad^2] between the policy's joint offsets and
     the distilled policy's on each window's observations, added to the surrogate loss (a trust region that keeps
@@ -323,6 +330,8 @@ class LocoTrainConfig:
             value = getattr(self, name)
             if value is not None and not value >= 0:
                 raise ValueError(f"{name} must be >= 0 or None, got {value}")
+        if self.distill_updates_per_iter < 1:
+            raise ValueError(f"distill_updates_per_iter must be >= 1, got {self.distill_updates_per_iter}")
 
     @property
     def robots(self) -> int:

@@ -482,8 +482,10 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
         from warpswarm.loco_distill import default_controller
 
         teacher = default_controller(trainer.device, slow_yaw_gain=cfg.teacher_slow_yaw_gain,
-                                     slow_stance_lead=cfg.teacher_slow_stance_lead)
-        distill(trainer, iters, controller=teacher, progress=progress)
+                                     slow_stance_lead=cfg.teacher_slow_stance_lead,
+                                     slow_forward_only=cfg.teacher_slow_forward_only)
+        distill(trainer, iters, controller=teacher, updates_per_iter=cfg.distill_updates_per_iter,
+                progress=progress)
     bar.close()
     trainer.cfg = cfg
     trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))

@@ -99,6 +99,10 @@ class TrotController:
             stance lead halve the yaw wobble and sway at 0.5-1 m/s but topple robots at 1.5 m/s:
             results/loco/teacher_sweep.md.)
         slow_until, fast_from: Commanded speeds bounding the blend [m/s].
+        slow_forward_only: Weight the slow values further by the forward share of the command, ``(max(vx, 0) /
+            |v|)^2`` (1 standing): walking forward gets them, sideways and backwards the fast values. (The strong
+            yaw feedback makes the controller's joint targets hard to regress from the policy's observation; a
+            policy distilled from it stops walking sideways: README, locomotion.)
         device: torch device.
     """
 
@@ -107,7 +111,7 @@ class TrotController:
                  stance_lead: float | None = None, anchor: float = 0.0, attitude_gain: float = 0.0,
                  x_offset: float = 0.0, max_dv: float | None = None, slow_yaw_gain: float | None = None,
                  slow_stance_lead: float | None = None, slow_until: float = 1.0, fast_from: float = 1.5,
-                 device: torch.device | str = "cpu") -> None:
+                 slow_forward_only: bool = False, device: torch.device | str = "cpu") -> None:
         if not 0.0 <= slow_until < fast_from:
             raise ValueError(f"need 0 <= slow_until < fast_from, got {slow_until}, {fast_from}")
         if slow_stance_lead is not None and stance_lead is None:
@@ -132,13 +136,20 @@ class TrotController:
         self.slow_stance_lead = slow_stance_lead
         self.slow_until = float(slow_until)
         self.fast_from = float(fast_from)
+        self.slow_forward_only = bool(slow_forward_only)
 
-    def _by_speed(self, slow: float | None, fast: float, speed: torch.Tensor):
-        """``fast`` where no slow value is set; else per robot, ``slow`` up to ``slow_until`` blending into
-        ``fast`` at ``fast_from`` ([n] tensor)."""
+    def _by_speed(self, slow: float | None, fast: float, cmd_vel: torch.Tensor):
+        """``fast`` where no slow value is set; else per robot ([n] tensor), ``slow`` up to ``slow_until``
+        blending into ``fast`` at ``fast_from`` (commanded speed ``|cmd_vel|``; with ``slow_forward_only`` the
+        slow share is also scaled by the command's forward share)."""
         if slow is None:
             return fast
+        speed = cmd_vel.norm(dim=-1)
         t = ((speed - self.slow_until) / (self.fast_from - self.slow_until)).clamp(0.0, 1.0)
+        if self.slow_forward_only:
+            forward = torch.where(speed > 1e-3, cmd_vel[:, 0].clamp(min=0.0) / speed.clamp(min=1e-3),
+                                  torch.ones_like(speed))
+            t = 1.0 - (1.0 - t) * forward * forward
         return float(slow) + (float(fast) - float(slow)) * t
 
     def targets(self, gait, cmd_vel_body: torch.Tensor, cmd_yaw_rate: torch.Tensor,
@@ -154,9 +165,8 @@ class TrotController:
             yaw_rate: [n] realised yaw rate [rad/s] (for ``yaw_gain``).
         """
         nom = self.nominal.unsqueeze(0)  # [1, 4, 3]
-        speed = cmd_vel_body.norm(dim=-1)
         w = cmd_yaw_rate
-        yaw_gain = self._by_speed(self.slow_yaw_gain, self.yaw_gain, speed)
+        yaw_gain = self._by_speed(self.slow_yaw_gain, self.yaw_gain, cmd_vel_body)
         if yaw_rate is not None and (self.yaw_gain or self.slow_yaw_gain):
             w = w + yaw_gain * (cmd_yaw_rate - yaw_rate)
         w = w[:, None]
@@ -179,7 +189,7 @@ class TrotController:
         xy_stance = nom[..., :2] - stride * (u[..., None] - 0.5)
         if self.stance_lead is not None:
             # feedback form: a little behind where the foot is now, so the PD drives it backwards at about foot_v
-            stance_lead = self._by_speed(self.slow_stance_lead, self.stance_lead, speed)
+            stance_lead = self._by_speed(self.slow_stance_lead, self.stance_lead, cmd_vel_body)
             if torch.is_tensor(stance_lead):
                 stance_lead = stance_lead[:, None, None]
             fb = leg_fk(joint_q)[..., :2] - foot_v * stance_lead
