@@ -51,8 +51,6 @@ def collect(overrides: dict, windows: int, robots: int = 96, seed: int = 0):
     from warpswarm.config import LocoTrainConfig
     from warpswarm.loco_distill import controller_targets, default_controller
     from warpswarm.loco_train import LocoTrainer
-    from warpswarm.policies import world_to_yaw_frame, wrap_angle, yaw_frame_to_world
-    from warpswarm.trot import HEADING_GAIN
 
     cfg = LocoTrainConfig(seed=seed, robots_per_env=robots)
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, device="cpu"))
@@ -66,15 +64,12 @@ def collect(overrides: dict, windows: int, robots: int = 96, seed: int = 0):
             obs = torch.where(torch.isfinite(obs), obs, torch.zeros_like(obs))
             tr.advance_heading()
             label = controller_targets(tr, ctl)
-            r = tr.robot
-            cmd_body = world_to_yaw_frame(yaw_frame_to_world(tr.cmd.vel_yaw, tr.cmd.heading), r.yaw)
-            yaw_cmd = tr.cmd.yaw_rate + HEADING_GAIN * wrap_angle(tr.cmd.heading - r.yaw)
-            gain = ctl._by_speed(ctl.slow_yaw_gain, ctl.yaw_gain, cmd_body)
-            measured = r.ang_vel_body[:, 2]
+            cmd_body, yaw_cmd, vel_body = ctl.body_commands(tr.robot, tr.cmd.vel_yaw, tr.cmd.yaw_rate, tr.cmd.heading)
+            measured = tr.robot.ang_vel_body[:, 2]
             obs_l.append(obs)
             lab_l.append(label - stance)
-            vel_l.append(world_to_yaw_frame(r.lin_vel[:, :2], r.yaw))
-            yaw_l.append(torch.stack([yaw_cmd + gain * (yaw_cmd - measured), measured], dim=-1))
+            vel_l.append(vel_body)
+            yaw_l.append(torch.stack([ctl.yaw_command(cmd_body, yaw_cmd, measured), measured], dim=-1))
             cmd_l.append(tr.cmd.vel_yaw.clone())
             tr.sim_step(label)
         tr.end_window()

@@ -138,7 +138,7 @@ class TrotController:
         self.fast_from = float(fast_from)
         self.slow_forward_only = bool(slow_forward_only)
 
-    def _by_speed(self, slow: float | None, fast: float, cmd_vel: torch.Tensor):
+    def _by_command(self, slow: float | None, fast: float, cmd_vel: torch.Tensor):
         """``fast`` where no slow value is set; else per robot ([n] tensor), ``slow`` up to ``slow_until``
         blending into ``fast`` at ``fast_from`` (commanded speed ``|cmd_vel|``; with ``slow_forward_only`` the
         slow share is also scaled by the command's forward share)."""
@@ -151,6 +151,15 @@ class TrotController:
                                   torch.ones_like(speed))
             t = 1.0 - (1.0 - t) * forward * forward
         return float(slow) + (float(fast) - float(slow)) * t
+
+    def yaw_command(self, cmd_vel_body: torch.Tensor, cmd_yaw_rate: torch.Tensor,
+                    yaw_rate: torch.Tensor | None) -> torch.Tensor:
+        """The yaw rate [n] the stance legs are asked to produce: the command plus ``yaw_gain`` (scheduled by
+        ``slow_yaw_gain``) times its error against the realised ``yaw_rate`` (none without it) [rad/s]."""
+        if yaw_rate is None or not (self.yaw_gain or self.slow_yaw_gain):
+            return cmd_yaw_rate
+        gain = self._by_command(self.slow_yaw_gain, self.yaw_gain, cmd_vel_body)
+        return cmd_yaw_rate + gain * (cmd_yaw_rate - yaw_rate)
 
     def targets(self, gait, cmd_vel_body: torch.Tensor, cmd_yaw_rate: torch.Tensor,
                 vel_body: torch.Tensor, yaw_rate: torch.Tensor | None = None,
@@ -165,11 +174,7 @@ class TrotController:
             yaw_rate: [n] realised yaw rate [rad/s] (for ``yaw_gain``).
         """
         nom = self.nominal.unsqueeze(0)  # [1, 4, 3]
-        w = cmd_yaw_rate
-        yaw_gain = self._by_speed(self.slow_yaw_gain, self.yaw_gain, cmd_vel_body)
-        if yaw_rate is not None and (self.yaw_gain or self.slow_yaw_gain):
-            w = w + yaw_gain * (cmd_yaw_rate - yaw_rate)
-        w = w[:, None]
+        w = self.yaw_command(cmd_vel_body, cmd_yaw_rate, yaw_rate)[:, None]
         dv = (1.0 + self.vel_gain) * (cmd_vel_body - vel_body)
         if self.max_dv is not None:
             dv = dv.clamp(-self.max_dv, self.max_dv)
@@ -189,7 +194,7 @@ class TrotController:
         xy_stance = nom[..., :2] - stride * (u[..., None] - 0.5)
         if self.stance_lead is not None:
             # feedback form: a little behind where the foot is now, so the PD drives it backwards at about foot_v
-            stance_lead = self._by_speed(self.slow_stance_lead, self.stance_lead, cmd_vel_body)
+            stance_lead = self._by_command(self.slow_stance_lead, self.stance_lead, cmd_vel_body)
             if torch.is_tensor(stance_lead):
                 stance_lead = stance_lead[:, None, None]
             fb = leg_fk(joint_q)[..., :2] - foot_v * stance_lead
@@ -224,10 +229,16 @@ class TrotController:
         """Joint targets from a robot's state (:class:`warpswarm.rollout.RobotTensors`) and commands: velocity in
         the frame of the planned ``heading``, yaw rate plus :data:`HEADING_GAIN` times the heading error; the
         interface of :func:`warpswarm.loco_eval.evaluate_policy`."""
+        cmd_body, yaw_rate, vel_body = self.body_commands(robot, cmd_vel_yaw, cmd_yaw_rate, heading)
+        return self.targets(gait, cmd_body, yaw_rate, vel_body, robot.ang_vel_body[:, 2], robot.leg_q,
+                            robot.rpy[:, :2])
+
+    @staticmethod
+    def body_commands(robot, cmd_vel_yaw: torch.Tensor, cmd_yaw_rate: torch.Tensor, heading: torch.Tensor):
+        """What :meth:`act` hands :meth:`targets`: the commanded velocity in the robot's yaw frame [n, 2], the yaw
+        rate with :data:`HEADING_GAIN` times the heading error added [n] and the realised velocity [n, 2]."""
         from warpswarm.policies import world_to_yaw_frame, wrap_angle, yaw_frame_to_world
 
         cmd_body = world_to_yaw_frame(yaw_frame_to_world(cmd_vel_yaw, heading), robot.yaw)
-        vel_body = world_to_yaw_frame(robot.lin_vel[:, :2], robot.yaw)
         yaw_rate = cmd_yaw_rate + HEADING_GAIN * wrap_angle(heading - robot.yaw)
-        return self.targets(gait, cmd_body, yaw_rate, vel_body, robot.ang_vel_body[:, 2], robot.leg_q,
-                            robot.rpy[:, :2])
+        return cmd_body, yaw_rate, world_to_yaw_frame(robot.lin_vel[:, :2], robot.yaw)
