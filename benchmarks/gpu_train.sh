@@ -7,15 +7,24 @@
 #                                                      (pass --checkpoint-every 50 so a cut call loses little)
 #   bash benchmarks/gpu_train.sh loco-eval           # train/loco.py --eval on the latest checkpoint (96 robots, 20 s)
 #   bash benchmarks/gpu_train.sh nav [SECONDS] [ARGS]  # train/nav.py on cuda:0 with the committed locomotion policy
-#   RUN=NAME bash benchmarks/gpu_train.sh nav ...     # another run folder than runs/nav_go2 (e.g. a fine-tune)
+#   RUN=NAME bash benchmarks/gpu_train.sh nav ...     # another run folder than runs/nav_go2 / runs/loco_go2
+#   PACK=1 ...                                       # one archive per run (log, times, checkpoint): two runs side by
+#                                                      side stay inside $OUT's eight files
+#   NOINSTALL=1 ...                                  # skip the project install (a concurrent call already did it)
 set -u
 export PYTHONPATH=/tmp/site:${PYTHONPATH:-}
 export PYTHONWARNINGS=ignore
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
-python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
+[ -n "${NOINSTALL:-}" ] || python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/card.txt" 2>&1
 what=${1:-loco}; budget=${2:-270}; shift 2 2>/dev/null || shift $#
 copy_run() {  # the small files of a run in one archive plus the latest checkpoint ($OUT brings back 8 files at most)
+  if [ -n "${PACK:-}" ]; then  # everything of this run in one archive, this call's log and times beside the run
+    cp "$OUT/$1_train.log" "$OUT/$1_times.txt" "runs/$1/" 2>/dev/null
+    (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt \
+      checkpoints/latest.pt "$1_train.log" "$1_times.txt"; do [ -f "$f" ] && echo "$1/$f"; done))
+    rm -f "$OUT/$1_train.log" "$OUT/$1_times.txt"; return 0
+  fi
   (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt; do
     [ -f "$f" ] && echo "$1/$f"; done))
   [ -f "runs/$1/checkpoints/latest.pt" ] && cp "runs/$1/checkpoints/latest.pt" "$OUT/$1_latest.pt"
@@ -29,15 +38,15 @@ train() {  # train() KIND RUN [ARGS]: train/KIND.py on cuda:0 for $budget s, res
   if [ -f "runs/$run/checkpoints/latest.pt" ] || [ -f "runs/$run/distilled.pt" ]; then res="--resume"
   elif [ -d "runs/$run" ]; then res="--force"; fi
   # date stamps around the training process: the wall-clock of this call's share of the run
-  date +%s.%N > "$OUT/${kind}_times.txt"
-  timeout "$budget" python3 "train/$kind.py" --run-name "$run" --sim.device cuda:0 $res "$@" > "$OUT/${kind}_train.log" 2>&1
-  echo "rc $?" >> "$OUT/${kind}_train.log"
-  date +%s.%N >> "$OUT/${kind}_times.txt"
-  tail -c 3000 "$OUT/${kind}_train.log"
+  date +%s.%N > "$OUT/${run}_times.txt"
+  timeout "$budget" python3 "train/$kind.py" --run-name "$run" --sim.device cuda:0 $res "$@" > "$OUT/${run}_train.log" 2>&1
+  echo "rc $?" >> "$OUT/${run}_train.log"
+  date +%s.%N >> "$OUT/${run}_times.txt"
+  tail -c 1500 "$OUT/${run}_train.log"
   copy_run "$run"
 }
 case "$what" in
-  loco) train loco loco_go2 "$@" ;;
+  loco) train loco "${RUN:-loco_go2}" "$@" ;;
   loco-eval)
     timeout "$budget" python3 train/loco.py --eval runs/loco_go2/checkpoints/latest.pt --sim.device cuda:0 \
       --eval-out "$OUT/loco_eval" > "$OUT/loco_eval.log" 2>&1
