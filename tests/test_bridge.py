@@ -200,3 +200,19 @@ def test_loco_default_height_reference_is_the_stance_height():
     loco, ep, target = _loco(loss=LocoLossConfig(velocity=0, orientation=0, angular_velocity=0, gravity=0, action=0,
                                                  torque=0, swing=0))  # fmt: skip
     assert loco(target).terms[3] > 0 and (loco(target).terms[[0, 1, 2, 4, 5, 6, 7]] == 0).all()
+
+
+@pytest.mark.parametrize("make", [_nav, _loco], ids=["navigation", "locomotion"])
+def test_tape_registry_does_not_grow_over_windows(make):
+    """The surrogates reuse one tape; the per-step views they record must not pile up in its gradient registry (which
+    wp.Tape.reset zeroes in full each window: a growing one made CPU training slow down step after step)."""
+    made = make(use_graph=False)
+    model, args = made[0], made[2:]
+    sizes = []
+    for _ in range(4):
+        outputs = model(*args)
+        outputs = outputs.terms if hasattr(outputs, "terms") else torch.cat([o.reshape(-1) for o in outputs])
+        torch.autograd.grad(outputs.sum(), args)
+        sizes.append(len(model.tape.gradients))
+    assert sizes[0] > 0
+    assert sizes == [sizes[0]] * 4

@@ -124,7 +124,7 @@ def _whole_tape_graph(engine, seed):
     stream = wp.Stream(engine.device) if engine.device.is_cuda else None
     scope = wp.ScopedStream(stream) if stream is not None else contextlib.nullcontext()
     with scope:
-        engine.tape.reset()
+        engine._reset_tape()
         with wp.ScopedCapture(device=engine.device, force_module_load=False) as capture:
             engine._prepare()
             with engine.tape:

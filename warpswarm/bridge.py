@@ -140,10 +140,22 @@ class _TapeEngine(abc.ABC):
         """Launch the window's kernels; called inside ``wp.Tape()`` (and inside graph capture on CUDA)."""
 
     def _forward_eager(self) -> None:
-        self.tape.reset()
+        self._reset_tape()
         self._prepare()
         with self.tape:
             self._record()
+
+    def _reset_tape(self) -> None:
+        """Clear the recorded launches, zero the gradients the last backward wrote, and forget those arrays.
+
+        ``wp.Tape.reset`` zeroes every gradient the tape has ever registered and keeps them all. ``_record`` passes
+        per-step views (``self.pos[k]``), which are new array objects every window, so the registry grew by a window's
+        worth each step and zeroing it took ever longer: on the CPU, where no graph is captured, a locomotion update
+        slowed from 0.4 s to 1.4 s over 3,000 steps. The zeroing is the same (the forgotten views alias the
+        preallocated arrays' gradients, and the next backward registers them again).
+        """
+        self.tape.reset()
+        self.tape.gradients.clear()
 
     def _backward_eager(self) -> None:
         for grad in self._zero_on_backward:
@@ -159,7 +171,7 @@ class _TapeEngine(abc.ABC):
             self._capture_stream = wp.Stream(self.device)
         scope = wp.ScopedStream(self._capture_stream) if self.device.is_cuda else contextlib.nullcontext()
         with scope:
-            self.tape.reset()
+            self._reset_tape()
             with wp.ScopedCapture(device=self.device, force_module_load=False) as forward:
                 self._prepare()
                 with self.tape:
