@@ -19,15 +19,14 @@ OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/card.txt" 2>&1
 what=${1:-loco}; budget=${2:-270}; shift 2 2>/dev/null || shift $#
 copy_run() {  # the small files of a run in one archive plus the latest checkpoint ($OUT brings back 8 files at most)
+  local extra=""
   if [ -n "${PACK:-}" ]; then  # everything of this run in one archive, this call's log and times beside the run
-    cp "$OUT/$1_train.log" "$OUT/$1_times.txt" "runs/$1/" 2>/dev/null
-    (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt \
-      checkpoints/latest.pt "$1_train.log" "$1_times.txt"; do [ -f "$f" ] && echo "$1/$f"; done))
-    rm -f "$OUT/$1_train.log" "$OUT/$1_times.txt"; return 0
+    cp "$OUT/$1_train.log" "$OUT/$1_times.txt" "runs/$1/" 2>/dev/null; rm -f "$OUT/$1_train.log" "$OUT/$1_times.txt"
+    extra="checkpoints/latest.pt $1_train.log $1_times.txt"
   fi
-  (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt; do
+  (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt $extra; do
     [ -f "$f" ] && echo "$1/$f"; done))
-  [ -f "runs/$1/checkpoints/latest.pt" ] && cp "runs/$1/checkpoints/latest.pt" "$OUT/$1_latest.pt"
+  [ -z "${PACK:-}" ] && [ -f "runs/$1/checkpoints/latest.pt" ] && cp "runs/$1/checkpoints/latest.pt" "$OUT/$1_latest.pt"
   return 0
 }
 train() {  # train() KIND RUN [ARGS]: train/KIND.py on cuda:0 for $budget s, resuming RUN when it exists
