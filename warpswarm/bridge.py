@@ -151,8 +151,8 @@ class _TapeEngine(abc.ABC):
         ``wp.Tape.reset`` zeroes every gradient the tape has ever registered and keeps them all. ``_record`` passes
         per-step views (``self.pos[k]``), which are new array objects every window, so the registry grew by a window's
         worth each step and zeroing it took ever longer: on the CPU, where no graph is captured, a locomotion update
-        slowed from 0.4 s to 1.4 s over 3,000 steps. The zeroing is the same (the forgotten views alias the
-        preallocated arrays' gradients, and the next backward registers them again).
+        slowed from 0.39 s to 1.40 s over 2,750 updates (two runs on two cores). The zeroing is the same (the
+        forgotten views alias the preallocated arrays' gradients, and the next backward registers them again).
         """
         self.tape.reset()
         self.tape.gradients.clear()
