@@ -11,8 +11,9 @@
 set -euo pipefail
 root=$(git rev-parse --show-toplevel)
 cd "$root"
-tree=$(git ls-files -z | xargs -0 du -cb | tail -1 | cut -f1)
-limit=$((64 * 1000 * 1000))   # the decimal reading of 64 MiB, the stricter of the two
+tree=$(git ls-files -z | xargs -0 stat -c %s | awk '{ s += $1 } END { print s }')
+# the size check refused 66.8 MB of files (less than 64 MiB = 67.1 MB) in session 12: take the limit as 64,000,000 bytes
+limit=$((64 * 1000 * 1000))
 part_k=$(( (limit - tree - 300000) / 1024 ))
 if [ "$part_k" -lt 4096 ]; then
   echo "error: the tracked tree is $tree bytes: less than 4 MiB per part would be left; carry less" >&2
