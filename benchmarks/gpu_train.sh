@@ -22,7 +22,7 @@ what=${1:-loco}; budget=${2:-270}; shift 2 2>/dev/null || shift $#
 copy_run() {  # the small files of a run in one archive plus the latest checkpoint ($OUT brings back 8 files at most)
   local extra=""
   if [ -n "${PACK:-}" ]; then  # everything of this run in one archive, this call's log and times beside the run
-    cp "$OUT/$1_train.log" "$OUT/$1_times.txt" "runs/$1/" 2>/dev/null; rm -f "$OUT/$1_train.log" "$OUT/$1_times.txt"
+    cp "$OUT/$1_train.log" "$OUT/$1_times.txt" "runs/$1/" 2>/dev/null && rm -f "$OUT/$1_train.log" "$OUT/$1_times.txt"
     extra="checkpoints/latest.pt $1_train.log $1_times.txt"
   fi
   (cd runs && tar czf "$OUT/$1.tgz" $(cd "$1" && for f in config.json metrics.jsonl distill.jsonl distilled.pt $extra; do
