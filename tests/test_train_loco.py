@@ -58,6 +58,37 @@ def test_observation_layout(trainer):
     torch.testing.assert_close(obs[:, LOCO_OBS_SLICES["target_velocity"]][:, :2], trainer.cmd.vel_yaw)
 
 
+def test_full_speed_share_commands_the_maximum_speed(trainer):
+    import dataclasses
+
+    cfg, gen_state = trainer.cfg, trainer.gen.get_state()
+    saved = {k: v.clone() for k, v in vars(trainer.cmd).items() if isinstance(v, torch.Tensor)}
+    ids = torch.arange(trainer.n)
+    try:
+        ratios = {}
+        for share in (0.0, 1.0):
+            trainer.cfg = dataclasses.replace(cfg, full_speed_share=share)
+            draws = []
+            for _ in range(40):
+                trainer.resample_commands(ids)
+                draws.append(trainer.cmd.vel_yaw.norm(dim=-1) / trainer.cmd.max_speed)
+            ratios[share] = torch.cat(draws)
+        moving = ratios[1.0] > 0  # a tenth of the commands stand still at any share
+        torch.testing.assert_close(ratios[1.0][moving], torch.ones(int(moving.sum())))
+        assert 0.5 < moving.float().mean() < 1.0
+        uniform = ratios[0.0][ratios[0.0] > 0]
+        assert (uniform < 1.0).all() and 0.3 < float(uniform.mean()) < 0.7
+    finally:
+        trainer.cfg = cfg
+        trainer.gen.set_state(gen_state)
+        for k, v in saved.items():
+            getattr(trainer.cmd, k).copy_(v)
+    with pytest.raises(ValueError, match="full_speed_share"):
+        LocoTrainConfig(full_speed_share=1.5)
+    with pytest.raises(ValueError, match="distill_full_speed_share"):
+        LocoTrainConfig(distill_full_speed_share=-0.1)
+
+
 def test_one_update_decreases_the_loss_on_a_fixed_batch(trainer):
     with torch.no_grad():
         for p in trainer.policy.parameters():

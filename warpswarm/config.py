@@ -255,6 +255,9 @@ class LocoTrainConfig:
     """AdamW decoupled weight decay [-] (torch default; the paper gives none)."""
     max_speed_range: tuple[float, float] = (0.51, 1.5)
     """Per-robot maximum commanded speed drawn uniformly from this range [m/s]."""
+    full_speed_share: float = 0.0
+    """Share of new commands whose speed is the robot's maximum speed instead of a uniform draw below it (the
+    uniform draw under a maximum uniform in 0.51-1.5 m/s puts about 3 in 1,000 commands above 1.4 m/s) [-]."""
     max_yaw_rate: float = 1.0
     """Yaw-rate commands drawn from [-max_yaw_rate, max_yaw_rate] [rad/s] (unitree_rl_gym's Go2 range)."""
     max_heading_offset: float = math.pi / 2
@@ -287,6 +290,8 @@ class LocoTrainConfig:
     distill_max_speed: float = 1.5
     """Commanded speeds during distillation are capped here [m/s] (the controller walks up to 1.5 m/s since its
     stance feedback lead is 0.05 s; with 0.08 s it fell above ~1.2 m/s)."""
+    distill_full_speed_share: float | None = None
+    """``full_speed_share`` during the distillation (``None``: the same as the gradient stage) [-]."""
     teacher_slow_yaw_gain: float | None = None
     """With ``init = heuristic``: the trot controller's yaw-rate feedback gain at commanded speeds up to 1 m/s,
     blending into its 1.0 at 1.5 m/s (``TrotController.slow_yaw_gain``; ``None``: 1.0 at every speed). 6 with
@@ -320,6 +325,10 @@ class LocoTrainConfig:
                         "fall_roll", "fall_pitch", "fall_min_height", "checkpoint_every")
         _check_range("max_speed_range", self.max_speed_range, low=0.0)
         _check_range("gait_freq_range", self.gait_freq_range, low=1e-6)
+        for name in ("full_speed_share", "distill_full_speed_share"):
+            value = getattr(self, name)
+            if value is not None and not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {value}")
         if not 0.0 < self.swing_ratio < 1.0:
             raise ValueError(f"swing_ratio must lie in (0, 1), got {self.swing_ratio}")
         if not all(0.0 <= b < 1.0 for b in self.betas):

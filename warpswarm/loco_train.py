@@ -181,7 +181,10 @@ class LocoTrainer:
         lo, hi = self.cfg.max_speed_range
         max_speed = lo + (hi - lo) * self._rand(k)
         scale = min(1.0, self.step_count / self.cfg.command_warmup) if self.cfg.command_warmup else 1.0
-        speed = max_speed * self._rand(k) * scale
+        fraction = self._rand(k)
+        if self.cfg.full_speed_share > 0.0:
+            fraction = torch.where(self._rand(k) < self.cfg.full_speed_share, torch.ones_like(fraction), fraction)
+        speed = max_speed * fraction * scale
         # half the robots walk forward (+-30 deg), the rest in any direction
         forward = self._rand(k) < 0.5
         angle = torch.where(forward, (self._rand(k) - 0.5) * (math.pi / 3), (self._rand(k) * 2 - 1) * math.pi)
@@ -468,7 +471,8 @@ def initialise_from_controller(trainer: LocoTrainer, run, iters: int) -> None:
     cfg = trainer.cfg
     lo, hi = cfg.max_speed_range
     cap = cfg.distill_max_speed
-    trainer.cfg = dataclasses.replace(cfg, max_speed_range=(min(lo, cap), min(hi, cap)))
+    share = cfg.full_speed_share if cfg.distill_full_speed_share is None else cfg.distill_full_speed_share
+    trainer.cfg = dataclasses.replace(cfg, max_speed_range=(min(lo, cap), min(hi, cap)), full_speed_share=share)
     trainer.resample_commands(torch.arange(trainer.n, device=trainer.device))
     bar = run.progress(iters, desc="distil")
     log_path = run.path / "distill.jsonl"
