@@ -169,6 +169,23 @@ def test_run_dir_refuses_overwrite_unless_forced_or_resumed(tmp_path):
         R.RunDir.create(tmp_path, "../x", cfg)
 
 
+def test_resume_accepts_an_option_added_since_the_run_at_its_default(tmp_path):
+    cfg = LocoTrainConfig(run_name="old")
+    run = R.RunDir.create(tmp_path, "old", cfg)
+    stored = json.loads(run.config_path.read_text())
+    del stored["full_speed_share"], stored["sim"]["contact_gap"]  # as written before those options existed
+    run.config_path.write_text(json.dumps(stored))
+    R.RunDir.create(tmp_path, "old", cfg, resume=True)
+    assert json.loads(run.config_path.read_text()) == config_to_dict(cfg)  # rewritten in full
+    run.config_path.write_text(json.dumps(stored))
+    with pytest.raises(R.ConfigMismatchError, match="full_speed_share: '<missing>' -> 0.5"):
+        R.RunDir.create(tmp_path, "old", dataclasses.replace(cfg, full_speed_share=0.5), resume=True)
+    stored["robots_per_env"] = 7  # an option the run had, changed: still a mismatch
+    run.config_path.write_text(json.dumps(stored))
+    with pytest.raises(R.ConfigMismatchError, match="robots_per_env"):
+        R.RunDir.create(tmp_path, "old", cfg, resume=True)
+
+
 def test_metrics_flushed_per_write_and_trimmed_on_resume(tmp_path):
     run = R.RunDir.create(tmp_path, "m", LocoTrainConfig())
     log = run.metrics()

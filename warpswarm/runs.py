@@ -502,13 +502,29 @@ def progress_bar(total: int, *, initial: int = 0, desc: str | None = None, disab
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def _diff(a: Any, b: Any, prefix: str = "") -> list[str]:
+_MISSING = "<missing>"
+
+
+def _diff(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[str]:
+    """Differences from stored config ``a`` to new config ``b``; a key missing from ``a`` whose new value equals
+    its entry in ``defaults`` (an option added after ``a`` was written, left at its default) is no difference."""
     if isinstance(a, dict) and isinstance(b, dict):
         out = []
         for k in sorted(set(a) | set(b)):
-            out += _diff(a.get(k, "<missing>"), b.get(k, "<missing>"), f"{prefix}{k}.")
+            sub = defaults.get(k, _MISSING) if isinstance(defaults, dict) else _MISSING
+            out += _diff(a.get(k, _MISSING), b.get(k, _MISSING), f"{prefix}{k}.", sub)
         return out
+    if a == _MISSING and defaults is not _MISSING and b == defaults:
+        return []
     return [] if a == b else [f"{prefix.rstrip('.')}: {a!r} -> {b!r}"]
+
+
+def _default_dict(config: Any) -> dict | None:
+    """``config_to_dict`` of the config class's defaults, or ``None`` when the class needs arguments."""
+    try:
+        return config_to_dict(type(config)())
+    except TypeError:
+        return None
 
 
 class RunDir:
@@ -551,11 +567,11 @@ class RunDir:
                 raise CheckpointNotFoundError(f"cannot resume: no run at {run.path} (missing {CONFIG_FILE})")
             stored = json.loads(run.config_path.read_text())
             allowed = set(allow_changes)
-            diffs = [d for d in _diff(stored, new) if d.split(":")[0] not in allowed]
+            diffs = [d for d in _diff(stored, new, defaults=_default_dict(config)) if d.split(":")[0] not in allowed]
             if diffs:
                 raise ConfigMismatchError(f"config differs from the run being resumed ({run.path}): "
                                           + "; ".join(diffs))
-            if allowed and stored != new:
+            if stored != new:  # allowed changes, or options added since the run was written, at their defaults
                 _atomic_write_bytes(run.config_path, (json.dumps(new, indent=2) + "\n").encode())
             return run
         if run.path.exists() and any(run.path.iterdir()):
