@@ -178,7 +178,7 @@ def test_resume_accepts_an_option_added_since_the_run_at_its_default(tmp_path):
     R.RunDir.create(tmp_path, "old", cfg, resume=True)
     assert json.loads(run.config_path.read_text()) == config_to_dict(cfg)  # rewritten in full
     run.config_path.write_text(json.dumps(stored))
-    with pytest.raises(R.ConfigMismatchError, match="full_speed_share: '<missing>' -> 0.5"):
+    with pytest.raises(R.ConfigMismatchError, match="full_speed_share: 0.0 -> 0.5"):
         R.RunDir.create(tmp_path, "old", dataclasses.replace(cfg, full_speed_share=0.5), resume=True)
     stored["robots_per_env"] = 7  # an option the run had, changed: still a mismatch
     run.config_path.write_text(json.dumps(stored))

@@ -58,7 +58,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from warpswarm.config import config_to_dict
+from warpswarm.config import config_from_dict, config_to_dict
 
 __all__ = [
     "RunError",
@@ -502,29 +502,13 @@ def progress_bar(total: int, *, initial: int = 0, desc: str | None = None, disab
 # ---------------------------------------------------------------------------------------------------------------
 
 
-_MISSING = "<missing>"
-
-
-def _diff(a: Any, b: Any, prefix: str = "", defaults: Any = None) -> list[str]:
-    """Differences from stored config ``a`` to new config ``b``; a key missing from ``a`` whose new value equals
-    its entry in ``defaults`` (an option added after ``a`` was written, left at its default) is no difference."""
+def _diff(a: Any, b: Any, prefix: str = "") -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         out = []
         for k in sorted(set(a) | set(b)):
-            sub = defaults.get(k, _MISSING) if isinstance(defaults, dict) else _MISSING
-            out += _diff(a.get(k, _MISSING), b.get(k, _MISSING), f"{prefix}{k}.", sub)
+            out += _diff(a.get(k, "<missing>"), b.get(k, "<missing>"), f"{prefix}{k}.")
         return out
-    if a == _MISSING and defaults is not _MISSING and b == defaults:
-        return []
     return [] if a == b else [f"{prefix.rstrip('.')}: {a!r} -> {b!r}"]
-
-
-def _default_dict(config: Any) -> dict | None:
-    """``config_to_dict`` of the config class's defaults, or ``None`` when the class needs arguments."""
-    try:
-        return config_to_dict(type(config)())
-    except TypeError:
-        return None
 
 
 class RunDir:
@@ -566,8 +550,12 @@ class RunDir:
             if not run.config_path.is_file():
                 raise CheckpointNotFoundError(f"cannot resume: no run at {run.path} (missing {CONFIG_FILE})")
             stored = json.loads(run.config_path.read_text())
+            try:  # options added since the run was written take their defaults (config_from_dict, as read_config)
+                effective = config_to_dict(config_from_dict(type(config), stored))
+            except ValueError:  # an option this version no longer has: the diff names it
+                effective = stored
             allowed = set(allow_changes)
-            diffs = [d for d in _diff(stored, new, defaults=_default_dict(config)) if d.split(":")[0] not in allowed]
+            diffs = [d for d in _diff(effective, new) if d.split(":")[0] not in allowed]
             if diffs:
                 raise ConfigMismatchError(f"config differs from the run being resumed ({run.path}): "
                                           + "; ".join(diffs))
@@ -621,8 +609,6 @@ class RunDir:
 
     def read_config(self, cls: type) -> Any:
         """The stored config as an instance of ``cls``."""
-        from warpswarm.config import config_from_dict
-
         return config_from_dict(cls, json.loads(self.config_path.read_text()))
 
     def save_checkpoint(self, step: int, *, periodic: bool = False, **objects: Any) -> Path:
