@@ -6,7 +6,7 @@
 #
 #   bash benchmarks/gpu_train.sh loco [SECONDS] [ARGS]  # train/loco.py on cuda:0, --resume when a run exists
 #                                                      (pass --checkpoint-every 50 so a cut call loses little)
-#   bash benchmarks/gpu_train.sh loco-eval           # train/loco.py --eval on the latest checkpoint (96 robots, 20 s)
+#   bash benchmarks/gpu_train.sh loco-eval [SECONDS] # train/loco.py --eval on the latest checkpoint of $RUN (96 robots, 20 s)
 #   bash benchmarks/gpu_train.sh nav [SECONDS] [ARGS]  # train/nav.py on cuda:0 with the committed locomotion policy
 #   RUN=NAME bash benchmarks/gpu_train.sh nav ...     # another run folder than runs/nav_go2 / runs/loco_go2
 #   PACK=1 ...                                       # one archive per run (log, times, checkpoint): two runs side by
@@ -48,15 +48,15 @@ train() {  # train() KIND RUN [ARGS]: train/KIND.py on cuda:0 for $budget s, res
 case "$what" in
   loco) train loco "${RUN:-loco_go2}" "$@" ;;
   loco-eval)
-    timeout "$budget" python3 train/loco.py --eval runs/loco_go2/checkpoints/latest.pt --sim.device cuda:0 \
+    timeout "$budget" python3 train/loco.py --eval runs/${RUN:-loco_go2}/checkpoints/latest.pt --sim.device cuda:0 \
       --eval-out "$OUT/loco_eval" > "$OUT/loco_eval.log" 2>&1
     echo "rc $?" >> "$OUT/loco_eval.log"; tail -20 "$OUT/loco_eval.log"
-    if [ -f runs/loco_go2/distilled.pt ]; then
+    if [ -f runs/${RUN:-loco_go2}/distilled.pt ]; then
       timeout 200 python3 -c "
 import torch, json
 from warpswarm.policies import LocoPolicy
 from warpswarm.loco_eval import evaluate_policy
-p = LocoPolicy(); p.load_state_dict(torch.load('runs/loco_go2/distilled.pt')['model'])
+p = LocoPolicy(); p.load_state_dict(torch.load('runs/${RUN:-loco_go2}/distilled.pt')['model'])
 m = evaluate_policy(p, robots=96, seconds=20, device='cuda:0', conditions=('forward',))
 json.dump(m['results'], open('$OUT/loco_eval_distilled_forward.json', 'w'), indent=1)
 print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'].items()})
