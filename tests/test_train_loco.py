@@ -89,6 +89,36 @@ def test_full_speed_share_commands_the_maximum_speed(trainer):
         LocoTrainConfig(distill_full_speed_share=-0.1)
 
 
+def test_reset_restarts_the_gait_at_phase_zero_or_at_a_random_phase(trainer):
+    import dataclasses
+
+    cfg, gen_state = trainer.cfg, trainer.gen.get_state()
+    saved_cmd = {k: v.clone() for k, v in vars(trainer.cmd).items() if isinstance(v, torch.Tensor)}
+    g = trainer.gait
+    saved_gait = (g.phase.clone(), g.freq.clone(), g.liftoff_pos.clone(), trainer.episode_start.clone())
+    ids = torch.tensor([1, 3])
+    try:
+        g.phase.fill_(0.25)
+        trainer.reset(ids)
+        torch.testing.assert_close(g.phase[ids], torch.zeros(2))
+        torch.testing.assert_close(g.phase[torch.tensor([0, 2])], torch.full((2,), 0.25))  # the others untouched
+        trainer.cfg = dataclasses.replace(cfg, reset_random_phase=True)
+        phases = []
+        for _ in range(10):
+            trainer.reset(ids)
+            phases.append(g.phase[ids].clone())
+        phases = torch.cat(phases)
+        assert ((phases >= 0) & (phases < 1)).all()
+        assert len(set(phases.tolist())) == len(phases) and 0.2 < float(phases.mean()) < 0.8
+    finally:
+        trainer.cfg = cfg
+        trainer.gen.set_state(gen_state)
+        for k, v in saved_cmd.items():
+            getattr(trainer.cmd, k).copy_(v)
+        for dst, src in zip((g.phase, g.freq, g.liftoff_pos, trainer.episode_start), saved_gait):
+            dst.copy_(src)
+
+
 def test_one_update_decreases_the_loss_on_a_fixed_batch(trainer):
     with torch.no_grad():
         for p in trainer.policy.parameters():

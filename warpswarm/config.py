@@ -266,6 +266,9 @@ class LocoTrainConfig:
     """Per-robot trot frequency drawn uniformly from this range [Hz]."""
     swing_ratio: float = 0.5
     """Fraction of a gait cycle each foot spends in swing [-]."""
+    reset_random_phase: bool = False
+    """Start a reset robot's gait clock at a uniform random phase instead of 0, as the evaluation starts every robot
+    (``python train/loco.py --eval``); with 0 every start from standing is at the same point of the trot [-]."""
     swing_apex_height: float = 0.08
     """Swing foot apex above the mean of lift-off and landing heights [m]."""
     fall_roll: float = 0.5

@@ -166,7 +166,7 @@ class LocoTrainer:
         self.step_count = 0
         self.falls = 0
         self.resample_commands(torch.arange(n, device=self.device))
-        self.gait.reset(foot_pos=foot_positions(self.world))
+        self.gait.reset(foot_pos=foot_positions(self.world), random_phase=cfg.reset_random_phase)
 
     # ------------------------------------------------------------------ commands and resets
     def _rand(self, k: int) -> torch.Tensor:
@@ -209,7 +209,7 @@ class LocoTrainer:
         if ids.numel() == 0:
             return
         self.world.reset_robots(ids.cpu().numpy())
-        self.gait.reset(ids, foot_pos=foot_positions(self.world)[ids])
+        self.gait.reset(ids, foot_pos=foot_positions(self.world)[ids], random_phase=self.cfg.reset_random_phase)
         self.episode_start[ids] = self.sim_time
         self.resample_commands(ids)
 
