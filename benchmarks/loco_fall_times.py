@@ -23,6 +23,7 @@ def fall_times(checkpoint: str, condition: str, speed: float, device: str = "cpu
     from warpswarm.loco_eval import evaluate_policy
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
+    policy = load_loco_policy(checkpoint)  # CheckpointNotFoundError before anything runs
     frames, events = [0], []
     step, turned_over = SwarmWorld.step, SwarmWorld.turned_over
 
@@ -38,7 +39,7 @@ def fall_times(checkpoint: str, condition: str, speed: float, device: str = "cpu
 
     SwarmWorld.step, SwarmWorld.turned_over = counted_step, logged_turned_over
     try:
-        metrics = evaluate_policy(load_loco_policy(checkpoint), conditions=(condition,), speeds=(speed,),
+        metrics = evaluate_policy(policy, conditions=(condition,), speeds=(speed,),
                                   device=device, robots=robots, seconds=seconds)
     finally:
         SwarmWorld.step, SwarmWorld.turned_over = step, turned_over
@@ -46,18 +47,23 @@ def fall_times(checkpoint: str, condition: str, speed: float, device: str = "cpu
 
 
 def main(argv: list[str] | None = None) -> int:
+    from warpswarm.loco_eval import CONDITIONS
+    from warpswarm.runs import CheckpointNotFoundError
+
     parser = argparse.ArgumentParser(prog="benchmarks/loco_fall_times.py", description=__doc__.splitlines()[0])
     parser.add_argument("checkpoint", help="locomotion checkpoint (or 'default')")
-    parser.add_argument("--condition", default="forward", choices=("forward", "sideways", "turning"))
+    parser.add_argument("--condition", default="forward", choices=tuple(CONDITIONS))
     parser.add_argument("--speed", type=float, default=1.0, help="commanded speed [m/s]")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--robots", type=int, default=96)
     parser.add_argument("--seconds", type=float, default=20.0, help="evaluation length (more than the 2 s settling)")
     args = parser.parse_args(argv)
-    if args.checkpoint != "default" and not Path(args.checkpoint).is_file():
-        print(f"error: no checkpoint at {args.checkpoint}", file=sys.stderr)
+    try:
+        results, events = fall_times(args.checkpoint, args.condition, args.speed, args.device, args.robots,
+                                     args.seconds)
+    except (CheckpointNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
-    results, events = fall_times(args.checkpoint, args.condition, args.speed, args.device, args.robots, args.seconds)
     for key, r in results.items():
         print(f"{key}: rmse {r['tracking_rmse_mps']:.3f} m/s, falls {r['falls']}/{r['robots']}")
     print("fall events (t [s], robots):", ", ".join(f"{t:.2f} s: {n}" for t, n in events) or "none")

@@ -2,6 +2,7 @@
 """Locomotion training: observation layout, one update on a fixed batch, CLI smoke run, exact resume, NaN
 containment."""
 
+import contextlib
 import json
 import math
 import subprocess
@@ -58,13 +59,27 @@ def test_observation_layout(trainer):
     torch.testing.assert_close(obs[:, LOCO_OBS_SLICES["target_velocity"]][:, :2], trainer.cmd.vel_yaw)
 
 
+@contextlib.contextmanager
+def _restored(trainer, *tensors):
+    """Give the shared trainer back as it was: config, RNG, commands and the given tensors."""
+    cfg, gen_state = trainer.cfg, trainer.gen.get_state()
+    live = list(tensors) + [v for v in vars(trainer.cmd).values() if isinstance(v, torch.Tensor)]
+    saved = [t.clone() for t in live]
+    try:
+        yield
+    finally:
+        trainer.cfg = cfg
+        trainer.gen.set_state(gen_state)
+        for dst, src in zip(live, saved):
+            dst.copy_(src)
+
+
 def test_full_speed_share_commands_the_maximum_speed(trainer):
     import dataclasses
 
-    cfg, gen_state = trainer.cfg, trainer.gen.get_state()
-    saved = {k: v.clone() for k, v in vars(trainer.cmd).items() if isinstance(v, torch.Tensor)}
+    cfg = trainer.cfg
     ids = torch.arange(trainer.n)
-    try:
+    with _restored(trainer):
         ratios = {}
         for share in (0.0, 1.0):
             trainer.cfg = dataclasses.replace(cfg, full_speed_share=share)
@@ -78,11 +93,6 @@ def test_full_speed_share_commands_the_maximum_speed(trainer):
         assert 0.5 < moving.float().mean() < 1.0
         uniform = ratios[0.0][ratios[0.0] > 0]
         assert (uniform < 1.0).all() and 0.3 < float(uniform.mean()) < 0.7
-    finally:
-        trainer.cfg = cfg
-        trainer.gen.set_state(gen_state)
-        for k, v in saved.items():
-            getattr(trainer.cmd, k).copy_(v)
     with pytest.raises(ValueError, match="full_speed_share"):
         LocoTrainConfig(full_speed_share=1.5)
     with pytest.raises(ValueError, match="distill_full_speed_share"):
@@ -92,12 +102,9 @@ def test_full_speed_share_commands_the_maximum_speed(trainer):
 def test_reset_restarts_the_gait_at_phase_zero_or_at_a_random_phase(trainer):
     import dataclasses
 
-    cfg, gen_state = trainer.cfg, trainer.gen.get_state()
-    saved_cmd = {k: v.clone() for k, v in vars(trainer.cmd).items() if isinstance(v, torch.Tensor)}
-    g = trainer.gait
-    saved_gait = (g.phase.clone(), g.freq.clone(), g.liftoff_pos.clone(), trainer.episode_start.clone())
+    cfg, g = trainer.cfg, trainer.gait
     ids = torch.tensor([1, 3])
-    try:
+    with _restored(trainer, g.phase, g.freq, g.liftoff_pos, trainer.episode_start):
         g.phase.fill_(0.25)
         trainer.reset(ids)
         torch.testing.assert_close(g.phase[ids], torch.zeros(2))
@@ -110,13 +117,6 @@ def test_reset_restarts_the_gait_at_phase_zero_or_at_a_random_phase(trainer):
         phases = torch.cat(phases)
         assert ((phases >= 0) & (phases < 1)).all()
         assert len(set(phases.tolist())) == len(phases) and 0.2 < float(phases.mean()) < 0.8
-    finally:
-        trainer.cfg = cfg
-        trainer.gen.set_state(gen_state)
-        for k, v in saved_cmd.items():
-            getattr(trainer.cmd, k).copy_(v)
-        for dst, src in zip((g.phase, g.freq, g.liftoff_pos, trainer.episode_start), saved_gait):
-            dst.copy_(src)
 
 
 def test_one_update_decreases_the_loss_on_a_fixed_batch(trainer):
