@@ -3,8 +3,8 @@
 [--condition forward] [--speed 1.0] [--robots 96] [--seconds 20]``.
 
 Runs one condition of :func:`warpswarm.loco_eval.evaluate_policy` (96 robots, 20 s) and prints, besides its RMSE and
-falls, the simulated time of every fall event and how many robots fell then (a robot reset after a fall can fall
-again, so the events may outnumber the falls the evaluation counts).
+falls, the simulated time of every fall event it records and how many robots fell then (a robot reset after a fall
+can fall again, so the events may outnumber the falls the evaluation counts).
 """
 
 from __future__ import annotations
@@ -21,28 +21,11 @@ def fall_times(checkpoint: str, condition: str, speed: float, device: str = "cpu
     """The evaluation's metrics for one condition and the [(time [s], robots)] fall events."""
     from warpswarm.checkpoints import load_loco_policy
     from warpswarm.loco_eval import evaluate_policy
-    from warpswarm.world import CONTROL_DT, SwarmWorld
 
     policy = load_loco_policy(checkpoint)  # CheckpointNotFoundError before anything runs
-    frames, events = [0], []
-    step, turned_over = SwarmWorld.step, SwarmWorld.turned_over
-
-    def counted_step(self, *args, **kwargs):
-        frames[0] += 1
-        return step(self, *args, **kwargs)
-
-    def logged_turned_over(self):
-        fallen = turned_over(self)
-        if fallen.any():
-            events.append((frames[0] * CONTROL_DT, int(fallen.sum())))
-        return fallen
-
-    SwarmWorld.step, SwarmWorld.turned_over = counted_step, logged_turned_over
-    try:
-        metrics = evaluate_policy(policy, conditions=(condition,), speeds=(speed,),
-                                  device=device, robots=robots, seconds=seconds)
-    finally:
-        SwarmWorld.step, SwarmWorld.turned_over = step, turned_over
+    metrics = evaluate_policy(policy, conditions=(condition,), speeds=(speed,),
+                              device=device, robots=robots, seconds=seconds)
+    (events,) = metrics["fall_events"].values()
     return metrics["results"], events
 
 

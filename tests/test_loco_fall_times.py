@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""benchmarks/loco_fall_times.py: fall events are logged with their time and the evaluation is left as it was."""
+"""benchmarks/loco_fall_times.py: the evaluation's fall events come back with their time, the world class untouched."""
 
 import torch
 from scriptload import load_script
@@ -19,7 +19,7 @@ def test_a_collapsing_policy_falls_and_its_fall_times_are_logged(tmp_path, capsy
     torch.save({"models": {"loco": policy.state_dict()}}, ckpt)
     step, turned_over = SwarmWorld.step, SwarmWorld.turned_over
     results, events = mod.fall_times(str(ckpt), "forward", 1.0, robots=2, seconds=3.0)
-    assert (SwarmWorld.step, SwarmWorld.turned_over) == (step, turned_over)  # the wrappers are removed
+    assert (SwarmWorld.step, SwarmWorld.turned_over) == (step, turned_over)  # nothing patched into the world class
     assert results["forward_1"]["falls"] == 2
     assert events and all(0 < t <= 3.0 for t, _ in events)
     assert sum(n for _, n in events) >= 2 and [t for t, _ in events] == sorted(t for t, _ in events)

@@ -52,7 +52,9 @@ def robot_spread(v: np.ndarray, ok: np.ndarray, v_mean: np.ndarray) -> float:
 
 def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: str = "cpu",
                     speeds=SPEEDS, conditions=tuple(CONDITIONS), seed: int = 0) -> dict:
-    """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc).
+    """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc), its
+    per-condition velocity traces and fall events ``[(time [s], robots that fell then)]`` (a robot reset after a fall
+    can fall again, so the events may outnumber the falls counted).
 
     ``policy`` is a :class:`warpswarm.policies.LocoPolicy` or any object with ``act(gait, robot, cmd_vel_yaw,
     cmd_yaw_rate, heading) -> [n, 12] joint targets`` (:class:`warpswarm.trot.TrotController`).
@@ -68,7 +70,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
     if isinstance(policy, torch.nn.Module):
         policy = policy.to(tdev).eval()
     results = {}
-    traces = {}
+    traces, fall_events = {}, {}
     for name in conditions:
         for speed in speeds:
             vx, vy, wz = CONDITIONS[name](speed)
@@ -88,6 +90,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
             w_err, torques, realised = [], [], []
             v_frames, ok_frames = [], []  # [frames] of [robots, 2] velocities and [robots] counted-sample masks
             fallen_ever = np.zeros(robots, dtype=bool)
+            events = []
             t0 = time.perf_counter()
             for f in range(frames):
                 with torch.no_grad():
@@ -105,6 +108,7 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 gait.advance(CONTROL_DT, cmd_v.norm(dim=-1))
                 fallen = world.turned_over()
                 if fallen.any():
+                    events.append(((f + 1) * CONTROL_DT, int(fallen.sum())))
                     fallen_ever |= fallen
                     world.reset_robots(np.flatnonzero(fallen))
                     gait.reset(torch.as_tensor(np.flatnonzero(fallen), device=tdev))
@@ -146,7 +150,8 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
                 "wall_s": round(time.perf_counter() - t0, 2),
             }
             traces[key] = np.asarray(realised)
-    return {"results": results, "traces": traces, "seconds": seconds}
+            fall_events[key] = events
+    return {"results": results, "traces": traces, "fall_events": fall_events, "seconds": seconds}
 
 
 def plot_tracking(metrics: dict, path: str | Path) -> None:
