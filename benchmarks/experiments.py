@@ -85,6 +85,9 @@ def main(argv=None) -> int:
     parser.add_argument("--device", default=None)
     parser.add_argument("--out", default=str(ROOT / "results"))
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per finished run)")
+    parser.add_argument("--snapshot-every", type=float, default=300.0,
+                        help="seconds between snapshots of the running episode (OUT/EXPERIMENT/SETTING_METHOD"
+                             ".snapshot.pt; a rerun of the same command continues from it); 0: none")
     args = parser.parse_args(argv)
 
     # every choice is checked before the first run, so a typo late in the list costs no hours of simulation
@@ -138,17 +141,20 @@ def main(argv=None) -> int:
         if not args.no_progress:
             print(f"[{i + 1}/{len(runs)}] {args.experiment} {setting} {method}: {scene}, {n} robots", file=sys.stderr,
                   flush=True)
+        stem = f"{setting}_{method}"  # settings like "0.5" hold a dot: build the names, not with_suffix
+        snapshot = folder / f"{stem}.snapshot.pt" if args.snapshot_every > 0 else None
         try:
             result = evaluate(scene, n, seeds=args.seeds, device=args.device, progress=not args.no_progress,
-                              max_speed=speed, **kw)
+                              max_speed=speed, snapshot=snapshot, snapshot_every_s=args.snapshot_every, **kw)
         except EvalError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-        stem = f"{setting}_{method}"  # settings like "0.5" hold a dot: build the names, not with_suffix
         tmp = folder / f"{stem}.json.tmp"
         tmp.write_text(json.dumps({k: v for k, v in result.items() if k != "traces"}, indent=1) + "\n")
         tmp.replace(folder / f"{stem}.json")
         plot_evaluation(result, folder / f"{stem}.png")
+        if snapshot is not None:
+            snapshot.unlink(missing_ok=True)
         a = result["aggregate"]
         print(f"{args.experiment} {setting} {method}: {a['outcomes']} ({result['config']['wall_s']:.0f} s)",
               flush=True)

@@ -278,6 +278,16 @@ class ControllerDriver(PolicyDriver):
         self.active = np.ones(world.n_robots, dtype=bool)
         self.last_velocity = np.zeros((world.n_robots, 2))
 
+    def state_dict(self) -> dict:
+        """:meth:`PolicyDriver.state_dict` plus which robots are still driven and the last commanded velocity."""
+        return {**super().state_dict(), "active": torch.from_numpy(self.active.copy()),
+                "last_velocity": torch.from_numpy(np.asarray(self.last_velocity, dtype=np.float64).copy())}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.active = state["active"].numpy().copy()
+        self.last_velocity = state["last_velocity"].numpy().copy()
+
     def controller_input(self) -> ControllerInput:
         """Gather the swarm's state for the controller (numpy, on the host)."""
         import warp as wp

@@ -1,10 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Load trained policies from training checkpoints (``runs/<name>/checkpoints/*.pt``)."""
+"""Load trained policies from training checkpoints (``runs/<name>/checkpoints/*.pt``); the simulation state as
+tensors for training checkpoints and evaluation snapshots."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from warpswarm.runs import CheckpointNotFoundError
@@ -56,3 +58,44 @@ def load_nav_policy(path: str | Path | None = None):
     policy = NavPolicy()
     policy.load_state_dict(_state_dict(resolve_checkpoint(path, DEFAULT_NAV_CHECKPOINT), "nav"))
     return policy.eval()
+
+
+# simulation snapshots (locomotion training checkpoints, evaluation episode snapshots)
+
+def _episode_to_dict(ep) -> dict | None:
+    if ep is None:
+        return None
+    import dataclasses
+
+    return {f.name: torch.from_numpy(np.array(getattr(ep, f.name))) for f in dataclasses.fields(ep)}
+
+
+def _episode_from_dict(d: dict | None):
+    if d is None:
+        return None
+    from warpswarm.scenes.schema import Episode
+
+    return Episode(**{k: v.numpy() for k, v in d.items()})
+
+
+def world_state_to_tensors(world) -> dict:
+    """:meth:`SwarmWorld.sim_state` with numpy arrays as tensors (checkpoints load with ``weights_only``)."""
+    raw = world.sim_state()
+    out = {k: torch.from_numpy(np.array(v)) for k, v in raw.items() if isinstance(v, np.ndarray)}
+    out["episodes"] = [_episode_to_dict(ep) for ep in raw["episodes"]]
+    out["rng"] = raw["rng"]
+    out["sim_time"] = raw["sim_time"]
+    if "mj" in raw:
+        out["mj"] = {k: (torch.from_numpy(np.array(v)) if isinstance(v, np.ndarray) else v)
+                     for k, v in raw["mj"].items()}
+    return out
+
+
+def world_state_from_tensors(world, saved: dict) -> None:
+    """Restore :func:`world_state_to_tensors` output into an identically built world."""
+    raw = {k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in saved.items()
+           if k not in ("episodes", "mj")}
+    raw["episodes"] = [_episode_from_dict(d) for d in saved["episodes"]]
+    if "mj" in saved:
+        raw["mj"] = {k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in saved["mj"].items()}
+    world.load_sim_state(raw)

@@ -18,6 +18,7 @@ import math
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,65 @@ class EvalError(ValueError):
     """An evaluation that cannot run as asked (unknown scene or controller, too many robots, missing checkpoint)."""
 
 
-def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True) -> EpisodeRecord:
+@dataclass
+class EpisodeSnapshots:
+    """Where and how often :func:`record_episode` saves the running episode, so that a killed evaluation (a long
+    maze episode, a machine taken back) continues from the last snapshot instead of frame 0.
+
+    Attributes:
+        path: the snapshot file (written atomically: temporary file + rename; removed once the episode is done).
+        key: what the episode is (scene, robots, method, seeds, ...); a snapshot with another key is refused.
+        every_s: wall-clock seconds between snapshots.
+        resumed_frame: set by :func:`record_episode`: the frame it continued from (0 for a fresh episode).
+        earlier_wall_s: set by :func:`record_episode`: wall-clock seconds spent on the episode before this process.
+    """
+
+    path: Path
+    key: dict
+    every_s: float = 300.0
+    resumed_frame: int = 0
+    earlier_wall_s: float = 0.0
+
+
+def _save_snapshot(snap: EpisodeSnapshots, world, driver, k: int, arrays: dict, done, wall_s: float) -> None:
+    import torch
+
+    from warpswarm.checkpoints import world_state_to_tensors
+    from warpswarm.runs import torch_save_atomic
+
+    # the recorded frames hold float32 simulator values: float32 here loses nothing and halves the file
+    frames = {name: torch.from_numpy(a[:k].astype(np.float32 if a.dtype == np.float64 else a.dtype))
+              for name, a in arrays.items()}
+    torch_save_atomic({"key": snap.key, "frame": k, "frames": frames, "done": torch.from_numpy(done.copy()),
+                       "wall_s": wall_s, "world": world_state_to_tensors(world), "driver": driver.state_dict()},
+                      snap.path)
+
+
+def _load_snapshot(snap: EpisodeSnapshots, world, driver, arrays: dict, done, frames: int) -> int:
+    """Restore ``snap.path`` into the world, the driver and the frame arrays; returns the frame to continue at."""
+    import torch
+
+    from warpswarm.checkpoints import world_state_from_tensors
+
+    saved = torch.load(snap.path, map_location="cpu", weights_only=True)
+    if saved["key"] != snap.key:
+        diff = sorted(k for k in set(saved["key"]) | set(snap.key) if saved["key"].get(k) != snap.key.get(k))
+        raise EvalError(f"snapshot {snap.path} is of another episode (differs in {', '.join(diff)}); "
+                        "delete it to start afresh")
+    k = int(saved["frame"])
+    if k > frames:
+        raise EvalError(f"snapshot {snap.path} is at frame {k}, past this horizon of {frames} frames")
+    world_state_from_tensors(world, saved["world"])
+    driver.load_state_dict(saved["driver"])
+    for name, a in arrays.items():
+        a[:k] = saved["frames"][name].numpy()
+    done[:] = saved["done"].numpy()
+    snap.resumed_frame, snap.earlier_wall_s = k, float(saved["wall_s"])
+    return k
+
+
+def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
+                   snapshots: EpisodeSnapshots | None = None) -> EpisodeRecord:
     """Step ``world`` under ``driver`` for up to ``frames`` control steps and record every frame.
 
     Args:
@@ -46,6 +105,8 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
         frames: horizon in 60 Hz control steps.
         progress: show a tqdm bar over the frames.
         stop_when_done: stop once every robot has succeeded or turned over.
+        snapshots: save the episode every ``snapshots.every_s`` seconds and continue from ``snapshots.path``
+            when it exists (:class:`EpisodeSnapshots`).
 
     Returns:
         The :class:`EpisodeRecord` (obstacles from the world's scenes).
@@ -56,13 +117,17 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
     from warpswarm.world import CONTROL_DT
 
     n = world.n_robots
-    pos = np.zeros((frames, n, 2))
-    rpy = np.zeros((frames, n, 3))
-    vel = np.zeros((frames, n, 2))
-    in_goal = np.zeros((frames, n), dtype=bool)
+    arrays = {"pos": np.zeros((frames, n, 2)), "rpy": np.zeros((frames, n, 3)), "vel": np.zeros((frames, n, 2)),
+              "in_goal": np.zeros((frames, n), dtype=bool)}
+    pos, rpy, vel, in_goal = arrays["pos"], arrays["rpy"], arrays["vel"], arrays["in_goal"]
     done = np.zeros(n, dtype=bool)
+    first = 0
+    if snapshots is not None and Path(snapshots.path).is_file():
+        first = _load_snapshot(snapshots, world, driver, arrays, done, frames)
     last = frames
-    bar = tqdm(range(frames), desc="evaluating", unit="frame", disable=not progress, leave=False)
+    t0 = last_save = time.perf_counter()
+    bar = tqdm(range(first, frames), desc="evaluating", unit="frame", disable=not progress, leave=False,
+               initial=first, total=frames)
     for k in bar:
         if hasattr(driver, "active"):
             driver.active = ~done
@@ -79,6 +144,10 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
         if stop_when_done and done.all():
             last = k + 1
             break
+        now = time.perf_counter()
+        if snapshots is not None and now - last_save >= snapshots.every_s:
+            _save_snapshot(snapshots, world, driver, k + 1, arrays, done, snapshots.earlier_wall_s + now - t0)
+            last_save = time.perf_counter()
     bar.close()
     geometry = [scene_obstacles_xy(s) for s in world.scenes]
     horizon = frames * CONTROL_DT
@@ -105,10 +174,13 @@ def _aggregate(per_seed: list[dict]) -> dict:
 def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: str | None = None,
              loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
              seed: int = 0, progress: bool = True, max_speed: float | None = None,
-             supersample: int | None = None, ppo: str | None = None) -> dict:
+             supersample: int | None = None, ppo: str | None = None, snapshot: str | Path | None = None,
+             snapshot_every_s: float = 300.0) -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
 
     ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
+    With ``snapshot`` the running episode is saved there every ``snapshot_every_s`` s and continued from it when the
+    file exists (:class:`EpisodeSnapshots`); the caller removes it once the result is written.
 
     Raises:
         EvalError: unknown scene or controller, too many robots, missing checkpoint, or both/neither of ``policy``
@@ -171,9 +243,14 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     else:
         driver = ControllerDriver(world, make_controller(controller or "straight", world), loco=loco_policy,
                                   seed=seed, max_speed=max_speed)
+    snaps = None
+    if snapshot is not None:
+        key = {"scene": scene.name, "robots": n, "method": method, "loco": str(loco), "seeds": seeds, "seed": seed,
+               "max_speed": max_speed, "horizon_s": horizon, "supersample": supersample}
+        snaps = EpisodeSnapshots(path=Path(snapshot), key=key, every_s=float(snapshot_every_s))
     t0 = time.perf_counter()
-    record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress)
-    wall = time.perf_counter() - t0
+    record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps)
+    wall = time.perf_counter() - t0 + (snaps.earlier_wall_s if snaps is not None else 0.0)
     per_seed, traces = [], []
     for e in range(seeds):
         sub = record.env_subset(e)
@@ -191,6 +268,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
               "horizon_s": horizon, "device": str(world.device), "card": device_name(str(world.device)),
               "date": time.strftime("%Y-%m-%d"), "wall_s": round(wall, 2),
               "sim_frames_per_s": round(record.n_frames / wall, 1) if wall > 0 else None}
+    if snaps is not None and snaps.resumed_frame:
+        config["resumed_at_frame"] = snaps.resumed_frame  # wall_s counts every process of the episode
     return {"config": config, "per_seed": per_seed, "aggregate": _aggregate(per_seed), "traces": traces}
 
 
@@ -262,6 +341,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", required=True, help="PNG output")
     parser.add_argument("--device", default=None, help="Warp device (default: the GPU when there is one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--snapshot", default=None,
+                        help="save the running episode to this file and continue from it when it exists "
+                             "(removed once the JSON is written)")
+    parser.add_argument("--snapshot-every", type=float, default=300.0, help="seconds between snapshots")
     args = parser.parse_args(argv)
 
     import warp as wp
@@ -281,13 +364,16 @@ def main(argv: list[str] | None = None) -> int:
         policy = args.policy if chosen else "default"
         result = evaluate(args.scene, n, policy=policy, controller=args.controller, loco=args.loco,
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
-                          progress=not args.no_progress, supersample=args.camera_supersample, ppo=args.ppo)
+                          progress=not args.no_progress, supersample=args.camera_supersample, ppo=args.ppo,
+                          snapshot=args.snapshot, snapshot_every_s=args.snapshot_every)
     except EvalError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     report = {k: result[k] for k in ("config", "per_seed", "aggregate")}
     write_json_atomic(report, args.json)
     plot_evaluation(result, args.plot)
+    if args.snapshot:
+        Path(args.snapshot).unlink(missing_ok=True)
     agg = result["aggregate"]
     rate = agg.get("success_rate_mean")
     print(f"{result['config']['scene']} x{n} ({result['config']['method']}, {args.seeds} seed(s)): "

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from warpswarm.checkpoints import world_state_from_tensors, world_state_to_tensors
 from warpswarm.config import LocoTrainConfig
 from warpswarm.rollout import foot_positions, robot_tensors
 from warpswarm.world import CONTROL_DT, SwarmWorld
@@ -396,44 +397,6 @@ def sanitize_window(window: dict) -> tuple[dict, torch.Tensor]:
 
 # ---------------------------------------------------------------------------------------------------------------
 # checkpoint state beyond models/optimizers: the simulation, gait clocks and commands
-
-
-def _episode_to_dict(ep) -> dict | None:
-    if ep is None:
-        return None
-    import dataclasses
-
-    return {f.name: torch.from_numpy(np.array(getattr(ep, f.name))) for f in dataclasses.fields(ep)}
-
-
-def _episode_from_dict(d: dict | None):
-    if d is None:
-        return None
-    from warpswarm.scenes.schema import Episode
-
-    return Episode(**{k: v.numpy() for k, v in d.items()})
-
-
-def world_state_to_tensors(world: SwarmWorld) -> dict:
-    """:meth:`SwarmWorld.sim_state` with numpy arrays as tensors (checkpoints load with ``weights_only``)."""
-    raw = world.sim_state()
-    out = {k: torch.from_numpy(np.array(v)) for k, v in raw.items() if isinstance(v, np.ndarray)}
-    out["episodes"] = [_episode_to_dict(ep) for ep in raw["episodes"]]
-    out["rng"] = raw["rng"]
-    out["sim_time"] = raw["sim_time"]
-    if "mj" in raw:
-        out["mj"] = {k: (torch.from_numpy(np.array(v)) if isinstance(v, np.ndarray) else v)
-                     for k, v in raw["mj"].items()}
-    return out
-
-
-def world_state_from_tensors(world: SwarmWorld, saved: dict) -> None:
-    raw = {k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in saved.items()
-           if k not in ("episodes", "mj")}
-    raw["episodes"] = [_episode_from_dict(d) for d in saved["episodes"]]
-    if "mj" in saved:
-        raw["mj"] = {k: (v.numpy() if isinstance(v, torch.Tensor) else v) for k, v in saved["mj"].items()}
-    world.load_sim_state(raw)
 
 
 def trainer_extra_state(tr: LocoTrainer) -> dict:

@@ -180,6 +180,35 @@ class PolicyDriver:
         self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
         self.gait.advance(CONTROL_DT, self.cmd_vel_yaw.norm(dim=-1))
 
+    def state_dict(self) -> dict:
+        """Policy-side state of a running episode (gait clocks, commands, GRU state, depth-noise frame), for
+        :func:`warpswarm.evaluate.record_episode`'s snapshots."""
+        out = {"gait": self.gait.state_dict(), "cmd_vel_yaw": self.cmd_vel_yaw.clone(),
+               "cmd_yaw_rate": self.cmd_yaw_rate.clone(), "cmd_heading": self.cmd_heading.clone(),
+               "max_speed": self.max_speed.clone(), "frame": self.frame}
+        if self.gait.generator is not None:
+            out["gait_rng"] = self.gait.generator.get_state()
+        if self.hidden is not None:
+            out["hidden"] = self.hidden.clone()
+        if self.sensor is not None:
+            out["sensor_frame"] = int(self.sensor.frame_counter.numpy()[0])
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output into a driver built for the same world."""
+        self.gait.load_state_dict(state["gait"])
+        if "gait_rng" in state:
+            self.gait.generator.set_state(state["gait_rng"])
+        for name in ("cmd_vel_yaw", "cmd_yaw_rate", "cmd_heading", "max_speed", "hidden"):
+            if name in state:
+                current = getattr(self, name)
+                if current is None or current.shape != state[name].shape:
+                    raise ValueError(f"driver state {name!r} does not fit this driver")
+                current.copy_(state[name].to(current.device))
+        self.frame = int(state["frame"])
+        if "sensor_frame" in state:
+            self.sensor.reset_noise(state["sensor_frame"])
+
     def reset(self, robots: np.ndarray) -> None:
         """Reset policy-side state (GRU, gait clock, commands) of the given robots after a world reset."""
         idx = torch.as_tensor(np.flatnonzero(robots) if np.asarray(robots).dtype == bool else robots,

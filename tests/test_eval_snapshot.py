@@ -1,0 +1,61 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Evaluation snapshots: an episode killed mid-way continues from its snapshot to the same result on the CPU."""
+
+import numpy as np
+import pytest
+
+from warpswarm.evaluate import EvalError, evaluate
+from warpswarm.world import SwarmWorld
+
+SCENE, N, SECONDS = "position_exchange", 4, 1.0  # 60 frames
+
+
+class Killed(Exception):
+    pass
+
+
+def _kill_after(monkeypatch, steps: int) -> None:
+    """Make SwarmWorld.step raise after ``steps`` control steps (a process killed mid-episode)."""
+    real = SwarmWorld.step
+    count = {"n": 0}
+
+    def step(self):
+        if count["n"] == steps:
+            raise Killed
+        count["n"] += 1
+        real(self)
+
+    monkeypatch.setattr(SwarmWorld, "step", step)
+
+
+@pytest.mark.parametrize("method", [{"policy": "default"}, {"controller": "flocking"}])
+def test_killed_episode_resumes_to_the_same_result(tmp_path, monkeypatch, method):
+    kw = {"seconds": SECONDS, "device": "cpu", "progress": False, **method}
+    whole = evaluate(SCENE, N, **kw)
+
+    snap = tmp_path / "episode.snapshot.pt"
+    with monkeypatch.context() as m:
+        _kill_after(m, 37)
+        with pytest.raises(Killed):
+            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)  # a snapshot after every frame
+    assert snap.is_file()
+
+    resumed = evaluate(SCENE, N, snapshot=snap, **kw)
+    assert resumed["config"]["resumed_at_frame"] == 37
+    assert "resumed_at_frame" not in whole["config"]
+    assert resumed["per_seed"] == whole["per_seed"]
+    for a, b in zip(whole["traces"], resumed["traces"], strict=True):
+        for name in ("t", "share", "min_robot", "min_obstacle"):
+            np.testing.assert_array_equal(a[name], b[name])
+
+
+def test_snapshot_of_another_episode_is_refused(tmp_path, monkeypatch):
+    snap = tmp_path / "episode.snapshot.pt"
+    kw = {"seconds": SECONDS, "device": "cpu", "progress": False, "controller": "straight", "loco": "none"}
+    with monkeypatch.context() as m:
+        _kill_after(m, 5)
+        with pytest.raises(Killed):
+            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)
+    with pytest.raises(EvalError, match="another episode.*robots"):
+        evaluate(SCENE, N - 1, snapshot=snap, **kw)
+    assert snap.is_file()  # left for the episode it belongs to
