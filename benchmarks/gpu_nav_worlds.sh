@@ -6,11 +6,8 @@
 #
 #   bash benchmarks/gpu_nav_worlds.sh [SETTING ...]   # SETTING = ENVSxROBOTS, default 4x96 16x24 8x48 32x12; plus cpu
 set -u
-export PYTHONPATH=/tmp/site:${PYTHONPATH:-}
-export PYTHONWARNINGS=ignore
-OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" /tmp/nav_worlds
-python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
-nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/card.txt" 2>&1; cat "$OUT/card.txt"
+. "$(dirname "$0")/gpu_env.sh"
+mkdir -p /tmp/nav_worlds
 settings=${*:-4x96 16x24 8x48 32x12}
 for s in $settings cpu; do
   name=nav_worlds_$s

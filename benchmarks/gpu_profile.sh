@@ -5,11 +5,7 @@
 #   bash benchmarks/gpu_profile.sh loco   # locomotion: 96 robots, one MuJoCo-Warp world each; CPU: 96 in one world
 #   bash benchmarks/gpu_profile.sh nav    # navigation: 4 x 96 on fence_exit_radial, capped CG; CPU: 1 x 96
 set -u
-export PYTHONPATH=/tmp/site:${PYTHONPATH:-}
-export PYTHONWARNINGS=ignore
-OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
-python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
-nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/card.txt" 2>&1; cat "$OUT/card.txt"
+. "$(dirname "$0")/gpu_env.sh"
 run() {  # run NAME ARGS...: one profile, its table printed and its JSON in $OUT
   local name=$1; shift
   date -u +%FT%TZ > "$OUT/$name.log"

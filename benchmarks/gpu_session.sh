@@ -2,9 +2,7 @@
 # One GPU call's worth of measurements (after the three-part install of ../shared/device/README.md).
 # Usage on the device: bash benchmarks/gpu_session.sh sim|depth|surrogate|tests|big ; results land in $OUT.
 set -u
-export PYTHONPATH=/tmp/site:${PYTHONPATH:-}
-OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
-python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
+. "$(dirname "$0")/gpu_env.sh"
 case "${1:-sim}" in
   sim)
     ITEM_TIMEOUT=200 bash benchmarks/gpu_suite.sh sim96 "sim --n 96 --seconds 5" sim4x96 "sim --n 96 --envs 4 --seconds 5" \

@@ -13,11 +13,7 @@
 #                                                      side stay inside $OUT's eight files
 #   NOINSTALL=1 ...                                  # skip the project install (a concurrent call already did it)
 set -u
-export PYTHONPATH=/tmp/site:${PYTHONPATH:-}
-export PYTHONWARNINGS=ignore
-OUT=${OUT:-/tmp/out}; mkdir -p "$OUT"
-[ -n "${NOINSTALL:-}" ] || python3 -m pip install -q --no-deps --no-build-isolation --no-index --upgrade --target /tmp/site . > "$OUT/install.log" 2>&1 || tail -3 "$OUT/install.log"
-nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/card.txt" 2>&1
+. "$(dirname "$0")/gpu_env.sh"
 what=${1:-loco}; budget=${2:-270}; shift 2 2>/dev/null || shift $#
 copy_run() {  # the small files of a run in one archive plus the latest checkpoint ($OUT brings back 8 files at most)
   local extra=""
