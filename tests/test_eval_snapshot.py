@@ -59,3 +59,20 @@ def test_snapshot_of_another_episode_is_refused(tmp_path, monkeypatch):
     with pytest.raises(EvalError, match="another episode.*robots"):
         evaluate(SCENE, N - 1, snapshot=snap, **kw)
     assert snap.is_file()  # left for the episode it belongs to
+
+
+def test_snapshot_with_a_retrained_policy_at_the_same_path_is_refused(tmp_path, monkeypatch):
+    import shutil
+
+    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT
+
+    policy, snap = tmp_path / "nav.pt", tmp_path / "episode.snapshot.pt"
+    shutil.copy(DEFAULT_NAV_CHECKPOINT, policy)
+    kw = {"seconds": SECONDS, "device": "cpu", "progress": False, "policy": str(policy)}
+    with monkeypatch.context() as m:
+        _kill_after(m, 5)
+        with pytest.raises(Killed):
+            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)
+    policy.write_bytes(policy.read_bytes() + b"\0")  # another file under the same name
+    with pytest.raises(EvalError, match="another episode.*policy_sha256"):
+        evaluate(SCENE, N, snapshot=snap, **kw)

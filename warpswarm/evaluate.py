@@ -44,8 +44,10 @@ class EpisodeSnapshots:
     maze episode, a machine taken back) continues from the last snapshot instead of frame 0.
 
     Attributes:
-        path: the snapshot file (written atomically: temporary file + rename; removed once the episode is done).
-        key: what the episode is (scene, robots, method, seeds, ...); a snapshot with another key is refused.
+        path: the snapshot file (written atomically: temporary file + rename); the caller removes it once the
+            result is written.
+        key: what the episode is (scene, robots, method, the policies' file digests, seeds, ...); a snapshot with
+            another key is refused.
         every_s: wall-clock seconds between snapshots.
         resumed_frame: set by :func:`record_episode`: the frame it continued from (0 for a fresh episode).
         earlier_wall_s: set by :func:`record_episode`: wall-clock seconds spent on the episode before this process.
@@ -93,6 +95,12 @@ def _load_snapshot(snap: EpisodeSnapshots, world, driver, arrays: dict, done, fr
     done[:] = saved["done"].numpy()
     snap.resumed_frame, snap.earlier_wall_s = k, float(saved["wall_s"])
     return k
+
+
+def _digest(path: str | Path | None) -> str | None:
+    import hashlib
+
+    return None if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
@@ -245,8 +253,14 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
                                   seed=seed, max_speed=max_speed)
     snaps = None
     if snapshot is not None:
+        from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, DEFAULT_NAV_CHECKPOINT, resolve_checkpoint
+
         key = {"scene": scene.name, "robots": n, "method": method, "loco": str(loco), "seeds": seeds, "seed": seed,
-               "max_speed": max_speed, "horizon_s": horizon, "supersample": supersample}
+               "max_speed": max_speed, "horizon_s": horizon, "supersample": supersample,
+               # the files' contents, not only their names: a retrained checkpoint at the same path is another episode
+               "policy_sha256": _digest(resolve_checkpoint(policy, DEFAULT_NAV_CHECKPOINT) if policy else ppo),
+               "loco_sha256": _digest(None if loco in (None, "none") else
+                                      resolve_checkpoint(loco, DEFAULT_LOCO_CHECKPOINT))}
         snaps = EpisodeSnapshots(path=Path(snapshot), key=key, every_s=float(snapshot_every_s))
     t0 = time.perf_counter()
     record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps)
