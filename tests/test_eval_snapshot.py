@@ -28,17 +28,22 @@ def _kill_after(monkeypatch, steps: int) -> None:
     monkeypatch.setattr(SwarmWorld, "step", step)
 
 
+def _killed_evaluation(monkeypatch, steps: int, snap, **kw) -> None:
+    """Start an evaluation that snapshots after every frame and is killed after ``steps`` control steps."""
+    with monkeypatch.context() as m:
+        _kill_after(m, steps)
+        with pytest.raises(Killed):
+            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)
+    assert snap.is_file()
+
+
 @pytest.mark.parametrize("method", [{"policy": "default"}, {"controller": "flocking"}])
 def test_killed_episode_resumes_to_the_same_result(tmp_path, monkeypatch, method):
     kw = {"seconds": SECONDS, "device": "cpu", "progress": False, **method}
     whole = evaluate(SCENE, N, **kw)
 
     snap = tmp_path / "episode.snapshot.pt"
-    with monkeypatch.context() as m:
-        _kill_after(m, 37)
-        with pytest.raises(Killed):
-            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)  # a snapshot after every frame
-    assert snap.is_file()
+    _killed_evaluation(monkeypatch, 37, snap, **kw)
 
     resumed = evaluate(SCENE, N, snapshot=snap, **kw)
     assert resumed["config"]["resumed_at_frame"] == 37
@@ -52,10 +57,7 @@ def test_killed_episode_resumes_to_the_same_result(tmp_path, monkeypatch, method
 def test_snapshot_of_another_episode_is_refused(tmp_path, monkeypatch):
     snap = tmp_path / "episode.snapshot.pt"
     kw = {"seconds": SECONDS, "device": "cpu", "progress": False, "controller": "straight", "loco": "none"}
-    with monkeypatch.context() as m:
-        _kill_after(m, 5)
-        with pytest.raises(Killed):
-            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)
+    _killed_evaluation(monkeypatch, 5, snap, **kw)
     with pytest.raises(EvalError, match="another episode.*robots"):
         evaluate(SCENE, N - 1, snapshot=snap, **kw)
     assert snap.is_file()  # left for the episode it belongs to
@@ -69,10 +71,7 @@ def test_snapshot_with_a_retrained_policy_at_the_same_path_is_refused(tmp_path, 
     policy, snap = tmp_path / "nav.pt", tmp_path / "episode.snapshot.pt"
     shutil.copy(DEFAULT_NAV_CHECKPOINT, policy)
     kw = {"seconds": SECONDS, "device": "cpu", "progress": False, "policy": str(policy)}
-    with monkeypatch.context() as m:
-        _kill_after(m, 5)
-        with pytest.raises(Killed):
-            evaluate(SCENE, N, snapshot=snap, snapshot_every_s=0.0, **kw)
+    _killed_evaluation(monkeypatch, 5, snap, **kw)
     policy.write_bytes(policy.read_bytes() + b"\0")  # another file under the same name
     with pytest.raises(EvalError, match="another episode.*policy_sha256"):
         evaluate(SCENE, N, snapshot=snap, **kw)
