@@ -251,12 +251,14 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     else:
         driver = ControllerDriver(world, make_controller(controller or "straight", world), loco=loco_policy,
                                   seed=seed, max_speed=max_speed)
+    # what the episode is: the head of the result's config and of a snapshot's key
+    episode = {"scene": scene.name, "robots": n, "method": method, "loco": loco, "seeds": seeds, "seed": seed,
+               "max_speed": max_speed, "horizon_s": horizon}
     snaps = None
     if snapshot is not None:
         from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, DEFAULT_NAV_CHECKPOINT, resolve_checkpoint
 
-        key = {"scene": scene.name, "robots": n, "method": method, "loco": str(loco), "seeds": seeds, "seed": seed,
-               "max_speed": max_speed, "horizon_s": horizon, "supersample": supersample,
+        key = {**episode, "supersample": supersample,
                # the files' contents, not only their names: a retrained checkpoint at the same path is another episode
                "policy_sha256": _digest(resolve_checkpoint(policy, DEFAULT_NAV_CHECKPOINT) if policy else ppo),
                "loco_sha256": _digest(None if loco in (None, "none") else
@@ -277,9 +279,7 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
                        "min_obstacle": prox.min_obstacle_distance, "event_frames": event_frames(sub)})
     from warpswarm.bench import device_name
 
-    config = {"scene": scene.name, "robots": n, "method": method, "loco": loco, "seeds": seeds, "seed": seed,
-              "max_speed": max_speed,
-              "horizon_s": horizon, "device": str(world.device), "card": device_name(str(world.device)),
+    config = {**episode, "device": str(world.device), "card": device_name(str(world.device)),
               "date": time.strftime("%Y-%m-%d"), "wall_s": round(wall, 2),
               "sim_frames_per_s": round(record.n_frames / wall, 1) if wall > 0 else None}
     if snaps is not None and snaps.resumed_frame:
