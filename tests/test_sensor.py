@@ -175,6 +175,17 @@ def test_refit_after_motion_and_rebuild_agree(device):
     np.testing.assert_allclose(a, refit.render_reference(state), atol=TOL, rtol=0.0)
 
 
+def test_default_robot_bvh_rebuilds_on_cpu_refits_on_cuda(device):
+    """The default keeps a CPU render's cost from growing as robots move away from the poses the tree was built at."""
+    model, state, trunks, rob = go2_swarm([(0.0, 0.0, 0.0), (1.5, 0.0, 0.0)], device)
+    ground = [EnvGeometry(ground_height=0.0)]
+    sensor = _sensor(model, state, trunks, rob, [0, 0], ground, CameraConfig(noise=NO_NOISE), device)
+    assert sensor.rebuild_every_frame is (device == "cpu")
+    forced = DepthSensor(model, trunks, np.zeros(2, int), rob, ground, CameraConfig(noise=NO_NOISE), device=device,
+                         rebuild_every_frame=False)
+    assert forced.rebuild_every_frame is False
+
+
 def golden_scene(device="cpu"):
     """The golden scene: 3 Go2 robots in two environments with boxes, a cylinder, a sphere and a mesh ramp.
 

@@ -223,7 +223,7 @@ def run_depth_bench(
     noise: bool = True,
     repeats: int = 200,
     compare_newton: bool = True,
-    rebuild: bool = False,
+    rebuild: bool | None = None,
     block_dim: int | None = None,
     seed: int = 0,
 ) -> dict:
@@ -239,7 +239,7 @@ def run_depth_bench(
         noise: time our render with the noise model on (its cost is included).
         repeats: timed renders.
         compare_newton: also time Newton's camera.
-        rebuild: rebuild the robot BVH every frame instead of refitting it.
+        rebuild: rebuild the robot BVH every frame instead of refitting it (None: the sensor's default).
         block_dim: CUDA block size of our ray-casting launch (default the sensor's).
         seed: spawn and noise seed.
 
@@ -277,7 +277,7 @@ def run_depth_bench(
         "pixels": f"{camera.width}x{camera.height}",
         "supersample": supersample,
         "noise": noise,
-        "robot_bvh": "rebuild" if rebuild else "refit",
+        "robot_bvh": "rebuild" if sensor.rebuild_every_frame else "refit",
         "block_dim": sensor.block_dim,
         "our_us": round(our_us, 2),
         "our_rays_per_s": round(sensor.rays_per_render / (our_us * 1e-6), 1),

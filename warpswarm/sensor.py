@@ -387,8 +387,11 @@ class DepthSensor:
         env_origin: [n_envs, 3] world offset of each environment [m] for the scene entries of ``static``
             (``SwarmLayout.env_origin``); default zeros.
         rebuild_every_frame: rebuild the robot BVH's topology every frame (on CUDA an in-place LBVH rebuild,
-            capture safe) instead of only refitting its bounds. Refit is cheaper; rebuild keeps traversal
-            tight when robots move far from where the BVH was built (see also :meth:`rebuild_robot_bvh`).
+            capture safe) instead of only refitting its bounds; None (default): rebuild on the CPU, refit on CUDA.
+            A refit keeps the tree built for the first poses, and its boxes grow as robots move away from them:
+            on this project's CPU, 256 robots in the maze moved to each other's places rendered in 1.29 s with a
+            refit against 0.26 s rebuilt, and a rebuild every frame cost 7 % over a refit of a fresh tree
+            (``benchmarks/depth_bvh.py``). Same images either way (see also :meth:`rebuild_robot_bvh`).
         block_dim: CUDA threads per block of the ray-casting launch.
     """
 
@@ -403,7 +406,7 @@ class DepthSensor:
         device: wp.DeviceLike = None,
         *,
         env_origin: np.ndarray | None = None,
-        rebuild_every_frame: bool = False,
+        rebuild_every_frame: bool | None = None,
         block_dim: int = BLOCK_DIM,
     ):
         origins = np.zeros((len(static), 3)) if env_origin is None else np.asarray(env_origin, dtype=np.float64)
@@ -438,7 +441,7 @@ class DepthSensor:
         camera: CameraConfig,
         device: wp.DeviceLike = None,
         *,
-        rebuild_every_frame: bool = False,
+        rebuild_every_frame: bool | None = None,
         block_dim: int = BLOCK_DIM,
     ) -> DepthSensor:
         """Build a sensor without a Newton model, from raw primitive tables.
@@ -481,7 +484,7 @@ class DepthSensor:
         body_q: np.ndarray,
         camera: CameraConfig,
         device: wp.Device,
-        rebuild_every_frame: bool,
+        rebuild_every_frame: bool | None,
         block_dim: int = BLOCK_DIM,
     ) -> None:
         cam_body = np.asarray(cam_body, dtype=np.int32).reshape(-1)
@@ -500,7 +503,7 @@ class DepthSensor:
             raise ValueError("robot primitive env must be its owner's environment")
         self.camera = camera
         self.device = device
-        self.rebuild_every_frame = rebuild_every_frame
+        self.rebuild_every_frame = not device.is_cuda if rebuild_every_frame is None else bool(rebuild_every_frame)
         self.block_dim = block_dim
         self.cam_body_np = cam_body
         self.cam_env_np = cam_env
