@@ -64,6 +64,17 @@ def test_missing_init_checkpoint_fails_clearly(tmp_path):
     assert not (tmp_path / "nav-test").exists()
 
 
+def test_world_too_big_for_memory_fails_clearly_and_leaves_no_run(tmp_path, monkeypatch, capsys):
+    import warpswarm.world as world_mod
+    from warpswarm.nav_train import main
+    from warpswarm.runs import run_cli
+
+    monkeypatch.setattr(world_mod, "available_memory", lambda: 0.4e9)
+    rc = run_cli(main, ["--scene", "position_exchange", "--n", "2", "--test", "--runs-root", str(tmp_path)])
+    assert rc == 2 and "GB of memory" in capsys.readouterr().err
+    assert not (tmp_path / "nav-test").exists()
+
+
 def test_init_checkpoint_starts_from_the_given_policy(tmp_path):
     """--init-checkpoint default: the run's policy starts at the committed weights (a learning rate of 1e-12 keeps
     the two --test updates from moving them measurably), not at a fresh initialisation."""

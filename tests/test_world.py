@@ -101,3 +101,19 @@ def test_bad_requests_fail_clearly():
         SwarmWorld(None, robots_per_env=2, device="cpu", backend="physx")
     with pytest.raises(WorldError, match="at least one"):
         SwarmWorld(None, robots_per_env=0, device="cpu")
+
+
+def test_world_that_would_not_fit_in_memory_fails_before_the_build(monkeypatch):
+    """A shared MuJoCo world whose pair tables exceed the available memory is refused up front, not OOM-killed."""
+    import warpswarm.world as world_mod
+
+    # estimate: base + bytes per pair x shapes^2, and it grows with the square of the shapes
+    assert world_mod.setup_memory_estimate(0) == world_mod.SETUP_BASE_BYTES
+    small, large = world_mod.setup_memory_estimate(3645), world_mod.setup_memory_estimate(14397)
+    assert 1.0e9 < small < 3.0e9 and 15e9 < large < 25e9  # measured: 1.8 GB (128 maze robots), 20.2 GB (512)
+    monkeypatch.setattr(world_mod, "available_memory", lambda: 0.4e9)
+    with pytest.raises(WorldError, match=r"2 robots in one MuJoCo world need about 0\.5 GB.*0\.4 GB available"):
+        SwarmWorld(None, robots_per_env=2, device="cpu")
+    monkeypatch.setattr(world_mod, "available_memory", lambda: None)  # unknown: no refusal
+    world = SwarmWorld(None, robots_per_env=2, device="cpu")
+    assert world.n_robots == 2

@@ -95,6 +95,9 @@ class SimConfig:
     """Cap on the solver's line-search iterations [-]; ``None`` keeps MuJoCo's 50."""
     tolerance: float | None = None
     """Constraint solver convergence tolerance [-]; ``None`` keeps MuJoCo's 1e-8."""
+    memory_check: bool = True
+    """Refuse a shared MuJoCo world whose set-up would not fit in the available memory (its pair tables grow with
+    the square of the collision shapes: ~20 GB for 512 maze robots); ``--no-sim.memory-check`` builds anyway."""
 
     def __post_init__(self) -> None:
         _check_positive(self, "control_hz", "substeps", "contact_gap", "nconmax_per_robot", "njmax_per_robot")
@@ -113,6 +116,7 @@ class SimConfig:
             "tolerance": self.tolerance,
             "nconmax_per_robot": self.nconmax_per_robot,
             "njmax_per_robot": self.njmax_per_robot,
+            "memory_check": self.memory_check,
         }
 
     @property

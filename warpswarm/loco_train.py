@@ -473,7 +473,8 @@ def main(argv=None) -> int:
     import sys
 
     from warpswarm.config import add_dataclass_args, config_from_namespace
-    from warpswarm.runs import RunDir, add_run_args, seed_everything
+    from warpswarm.runs import RunDir, add_run_args, seed_everything, setup_or_discard
+    from warpswarm.world import WorldError
 
     parser = argparse.ArgumentParser(prog="train/loco.py", allow_abbrev=False,
                                      description="Train the Go2 trot policy through the rigid-body surrogate.")
@@ -512,7 +513,7 @@ def main(argv=None) -> int:
         print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine)", file=sys.stderr)
     run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
     seed_everything(cfg.seed)
-    trainer = LocoTrainer(cfg, device)
+    trainer = setup_or_discard(run, args.resume, lambda: LocoTrainer(cfg, device), (WorldError,))
     start = 0
     distilled = run.path / "distilled.pt"
     if args.resume and not run.latest_path.is_file() and cfg.init == "heuristic" and distilled.is_file():

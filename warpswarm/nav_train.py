@@ -318,7 +318,7 @@ def main(argv=None) -> int:
     import dataclasses
 
     from warpswarm.config import add_dataclass_args, config_from_namespace
-    from warpswarm.runs import RunDir, add_run_args, seed_everything
+    from warpswarm.runs import RunDir, add_run_args, seed_everything, setup_or_discard
     from warpswarm.scenes import SceneError
     from warpswarm.world import WorldError
 
@@ -377,7 +377,9 @@ def main(argv=None) -> int:
     if rank == 0:
         run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
     seed_everything(cfg.seed + rank)  # per-rank seeds; the policy's initial weights use cfg.seed on every rank
-    trainer = NavTrainer(cfg, scenes, device, loco=loco, env_offset=rank * envs_here, world_size=world_size)
+    trainer = setup_or_discard(run, args.resume, lambda: NavTrainer(cfg, scenes, device, loco=loco,
+                                                                    env_offset=rank * envs_here,
+                                                                    world_size=world_size), (WorldError,))
     if init_policy is not None:
         trainer.policy.load_state_dict(init_policy.state_dict())
     start = 0

@@ -741,7 +741,7 @@ def main(argv=None) -> int:
     from warpswarm.config import add_dataclass_args, config_from_namespace
     from warpswarm.loco_train import resolve_device
     from warpswarm.nav_train import build_scenes
-    from warpswarm.runs import RunDir, seed_everything
+    from warpswarm.runs import RunDir, seed_everything, setup_or_discard
     from warpswarm.scenes import SceneError
     from warpswarm.world import WorldError
 
@@ -798,7 +798,7 @@ def main(argv=None) -> int:
     run = RunDir.create(args.runs_root, cfg.run_name, cfg, force=args.force or args.test)
     seed_everything(cfg.seed)
     t_setup = time.perf_counter()
-    trainer = PPOTrainer(cfg, scenes, device, loco=loco)
+    trainer = setup_or_discard(run, False, lambda: PPOTrainer(cfg, scenes, device, loco=loco), (WorldError,))
     (run.path / "rsl_rl_models.txt").write_text(trainer.construction_log.getvalue())
     print(f"built {trainer.env.num_envs} robots ({cfg.envs} x {cfg.robots_per_env}, {cfg.scene}) and the rsl-rl "
           f"models in {time.perf_counter() - t_setup:.1f} s", file=sys.stderr)

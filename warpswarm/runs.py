@@ -759,6 +759,21 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--force", action="store_true", help="delete an existing run of the same name first")
 
 
+def setup_or_discard(run: RunDir | None, resume: bool, setup: Callable[[], Any],
+                     errors: tuple[type[BaseException], ...]) -> Any:
+    """Return ``setup()`` (a trainer building its world); on one of ``errors`` leave nothing half-written.
+
+    A run folder created for this run (not ``resume``) is removed, so the same command can be run again without
+    ``--force``, and the error is raised again as :class:`RunError` (``run_cli`` prints it and exits with 2).
+    """
+    try:
+        return setup()
+    except errors as err:
+        if run is not None and not resume:
+            shutil.rmtree(run.path, ignore_errors=True)
+        raise RunError(str(err)) from err
+
+
 def run_cli(main: Callable[[Sequence[str] | None], int | None], argv: Sequence[str] | None = None) -> int:
     """Call ``main(argv)``, turning :class:`RunError` into ``error: <message>`` on stderr and status 2.
 

@@ -60,6 +60,33 @@ class WorldError(ValueError):
     """Raised for a swarm world that cannot be built as asked (too many robots, unknown backend, ...)."""
 
 
+SETUP_BYTES_PER_SHAPE_PAIR = 96.0
+"""Set-up memory [bytes] per pair of collision shapes of one MuJoCo world: Newton's shape colouring and
+MuJoCo-Warp's ``put_model`` (built for MuJoCo's C engine too) keep tables over every pair. Fitted to the peak
+resident memory of the maze world on this project's CPU (AMD EPYC, 2026-12-18): 1.8 / 5.5 / 20.2 GB for 128 / 256 /
+512 robots (3,645 / 7,229 / 14,397 shapes), with :data:`SETUP_BASE_BYTES` below."""
+
+SETUP_BASE_BYTES = 0.5e9
+"""Memory [bytes] of the process before the world's pair tables (Python, torch, Warp, Newton, the model)."""
+
+
+def setup_memory_estimate(shapes_per_world: int) -> float:
+    """Peak memory [bytes] expected while one MuJoCo world of ``shapes_per_world`` collision shapes is set up."""
+    return SETUP_BASE_BYTES + SETUP_BYTES_PER_SHAPE_PAIR * float(shapes_per_world) ** 2
+
+
+def available_memory() -> float | None:
+    """Bytes the kernel reports available (``MemAvailable`` of ``/proc/meminfo``), None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except OSError:
+        return None
+    return None
+
+
 def default_device() -> str:
     """``"cuda:0"`` when Warp sees a GPU, else ``"cpu"``."""
     return "cuda:0" if wp.is_cuda_available() else "cpu"
@@ -195,6 +222,9 @@ class SwarmWorld:
         tolerance: the solver's convergence tolerance; ``None`` keeps MuJoCo's 1e-8.
         nconmax_per_robot, njmax_per_robot: MuJoCo-Warp contact and constraint-row buffers per robot; Newton's
             automatic estimate overflowed in big shared worlds (robots fell through the floor).
+        memory_check: before building a shared MuJoCo world, compare the set-up memory it needs
+            (:func:`setup_memory_estimate`, quadratic in its collision shapes) with what the machine has available
+            and raise :class:`WorldError` when it would not fit, instead of being killed mid-build.
     """
 
     def __init__(
@@ -217,6 +247,7 @@ class SwarmWorld:
         tolerance: float | None = None,
         nconmax_per_robot: int = 48,
         njmax_per_robot: int = 216,
+        memory_check: bool = True,
     ):
         import newton
 
@@ -314,6 +345,8 @@ class SwarmWorld:
         joint_q[:, 7:] = STANCE_Q
         builder.joint_q = joint_q.reshape(-1).tolist()
 
+        if memory_check and backend not in NEWTON_NATIVE and layout == "shared":
+            self._check_setup_memory(builder.shape_count, n)
         self.model = builder.finalize(device=self.device)
         self.layout = SwarmLayout(
             n_envs=n_envs,
@@ -389,6 +422,21 @@ class SwarmWorld:
         self.leg_targets = wp.array(np.tile(STANCE_Q, (n, 1)), dtype=float, device=d)
         self._graph = None
         self.read_state()
+
+    def _check_setup_memory(self, shapes: int, n: int) -> None:
+        """Raise :class:`WorldError` before the build when one world's pair tables would not fit in memory."""
+        need, have = setup_memory_estimate(shapes), available_memory()
+        if have is None or need <= have:
+            return
+        hint = ("use fewer robots, or layout='worlds' with several environments (one MuJoCo-Warp world each)"
+                if self.backend == "mujoco_warp" else
+                "use fewer robots (MuJoCo's C engine puts every environment into this one world), or a GPU, where "
+                "environments are separate MuJoCo-Warp worlds")
+        raise WorldError(
+            f"{n} robots in one MuJoCo world need about {need / 1e9:.1f} GB of memory while the world is set up "
+            f"({shapes} collision shapes; Newton and MuJoCo-Warp keep tables over every pair of them), and this "
+            f"machine has {have / 1e9:.1f} GB available: {hint}; "
+            f"memory_check=False (--no-sim.memory-check in train/*.py) builds anyway")
 
     # ------------------------------------------------------------------ layout and episodes
     @staticmethod
