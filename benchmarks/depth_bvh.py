@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, nargs="+", default=[128, 256], help="robots in the maze, one run each")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--repeats", type=int, default=3, help="timed renders per figure")
-    parser.add_argument("--json", type=Path, help="write every result as one JSON list")
+    parser.add_argument("--json", type=Path, help="write the date and every result so far to this JSON file (rewritten after each --n)")
     args = parser.parse_args(argv)
     if any(n < 2 for n in args.n):
         parser.error("--n needs at least two robots (one must see another)")

@@ -389,9 +389,10 @@ class DepthSensor:
         rebuild_every_frame: rebuild the robot BVH's topology every frame (on CUDA an in-place LBVH rebuild,
             capture safe) instead of only refitting its bounds; None (default): rebuild on the CPU, refit on CUDA.
             A refit keeps the tree built for the first poses, and its boxes grow as robots move away from them:
-            on this project's CPU, 256 robots in the maze moved to each other's places rendered in 1.29 s with a
-            refit against 0.26 s rebuilt, and a rebuild every frame cost 7 % over a refit of a fresh tree
-            (``benchmarks/depth_bvh.py``). Same images either way (see also :meth:`rebuild_robot_bvh`).
+            on this project's CPU, 512 robots in the maze moved to each other's places rendered in 5.28 s with a
+            refit against 0.57 s rebuilt, and a rebuild every frame cost 6 % over a refit of a fresh tree
+            (``benchmarks/depth_bvh.py``, ``benchmarks/results/depth_bvh_cpu.json``). Same images either way (see
+            also :meth:`rebuild_robot_bvh`).
         block_dim: CUDA threads per block of the ray-casting launch.
     """
 
