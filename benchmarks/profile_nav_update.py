@@ -23,9 +23,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from profile_loco_update import _sync, _wrap, parse_common_args, report  # noqa: E402
 
 
-def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmup: int, sim: dict | None = None
-            ) -> dict:
-    """Run ``warmup`` untimed and ``updates`` timed navigation updates; returns seconds per update by section."""
+def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmup: int, sim: dict | None = None,
+            robot_bvh: str = "default") -> dict:
+    """Run ``warmup`` untimed and ``updates`` timed navigation updates; returns seconds per update by section.
+
+    ``robot_bvh``: ``default`` keeps the depth sensor's choice (rebuild on the CPU, refit on CUDA); ``rebuild`` or
+    ``refit`` forces one, to time what a tree built for the first poses costs once robots have moved and reset.
+    """
     from warpswarm.bench import device_name
     from warpswarm.checkpoints import load_loco_policy
     from warpswarm.config import NavTrainConfig, SimConfig
@@ -38,6 +42,8 @@ def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmu
     cfg = NavTrainConfig(scene=scene, envs=envs, robots_per_env=robots, opt_steps=warmup + updates,
                          sim=SimConfig(device=device, **(sim or {})))
     trainer = NavTrainer(cfg, build_scenes(scene, envs), device, loco=load_loco_policy(cfg.loco_checkpoint))
+    if robot_bvh != "default":
+        trainer.driver.sensor.rebuild_every_frame = robot_bvh == "rebuild"
     for _ in range(warmup):
         trainer.train_step()
     sync = _sync(device)
@@ -63,6 +69,7 @@ def profile(scene: str, envs: int, robots: int, device: str, updates: int, warmu
     n = envs * robots
     return {"device": device_name(device), "scene": scene, "robots": n, "envs": envs, "updates": updates,
             "warmup": warmup, "sim": sim or {}, "s_per_update": per["train_step"],
+            "robot_bvh": "rebuild" if trainer.driver.sensor.rebuild_every_frame else "refit",
             "robot_steps_per_s": n * cfg.sim_steps_per_opt_step / per["train_step"],
             "sections_s_per_update": sections, "sim_steps_per_update": counts["step"] / updates}
 
@@ -73,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--constraint-solver", default="auto", choices=("auto", "cg", "newton"))
     parser.add_argument("--iterations", type=int, default=None, help="MuJoCo solver iteration cap")
     parser.add_argument("--ls-iterations", type=int, default=None, help="MuJoCo line-search iteration cap")
+    parser.add_argument("--robot-bvh", default="default", choices=("default", "rebuild", "refit"),
+                        help="depth sensor's robot BVH per frame (default: rebuild on the CPU, refit on CUDA)")
     args = parse_common_args(parser, argv, envs_help="environments (one shared world each)", updates=10, warmup=2)
     sim = {"constraint_solver": args.constraint_solver}
     if args.iterations is not None:
@@ -83,11 +92,12 @@ def main(argv: list[str] | None = None) -> int:
     from warpswarm.world import WorldError
 
     try:
-        r = profile(args.scene, args.envs, args.n, args.device, args.updates, args.warmup, sim)
+        r = profile(args.scene, args.envs, args.n, args.device, args.updates, args.warmup, sim, args.robot_bvh)
     except (SceneError, WorldError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    report(r, f"{r['device']}, {r['scene']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
+    report(r, f"{r['device']}, {r['scene']}, {r['robots']} robots ({r['envs']} env), robot BVH {r['robot_bvh']}, "
+              f"{r['updates']} updates after {r['warmup']}: "
               f"{r['s_per_update'] * 1e3:.1f} ms per update ({r['robot_steps_per_s']:.0f} robot-steps/s)", args.json)
     return 0
 

@@ -35,7 +35,7 @@ def test_nav_profile_sections_sum_to_the_update(tmp_path):
     out = tmp_path / "n.json"
     assert mod.main(["--n", "2", "--updates", "1", "--warmup", "1", "--json", str(out)]) == 0
     r = json.loads(out.read_text())
-    assert r["robots"] == 2 and r["scene"] == "fence_exit_radial"
+    assert r["robots"] == 2 and r["scene"] == "fence_exit_radial" and r["robot_bvh"] == "rebuild"  # CPU default
     assert r["sim_steps_per_update"] == 80  # S_n = 80 simulation frames per navigation update
     sections = r["sections_s_per_update"]
     assert all(v >= 0 for v in sections.values())
