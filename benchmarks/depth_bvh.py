@@ -12,7 +12,6 @@ with a rebuild every frame. Images are compared with the noise stream restarted,
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ import warp as wp
 from warpswarm.bench import device_name
 from warpswarm.bench_depth import _scene_setup, build_swarm
 from warpswarm.camera import POLICY_CAMERA
+from warpswarm.evaluate import write_json_atomic
 from warpswarm.scenes import find_scene
 from warpswarm.sensor import DepthSensor
 
@@ -83,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, nargs="+", default=[128, 256], help="robots in the maze, one run each")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--repeats", type=int, default=3, help="timed renders per figure")
-    parser.add_argument("--json", type=Path, help="write the date and every result so far to this JSON file (rewritten after each --n)")
+    parser.add_argument("--json", type=Path,
+                        help="write the date and every result so far to this JSON file (rewritten after each --n)")
     args = parser.parse_args(argv)
     if any(n < 2 for n in args.n):
         parser.error("--n needs at least two robots (one must see another)")
@@ -96,10 +97,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['moved_refit_ms']} ms, rebuilt once {r['moved_rebuilt_once_ms']} ms, rebuild every frame "
               f"{r['moved_rebuild_every_frame_ms']} ms; images equal: {r['images_equal']}", flush=True)
         if args.json:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            tmp = args.json.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"date": time.strftime("%Y-%m-%d"), "results": results}, indent=2) + "\n")
-            tmp.replace(args.json)
+            write_json_atomic({"date": time.strftime("%Y-%m-%d"), "results": results}, args.json)
     return 0 if all(r["images_equal"] for r in results) else 1
 
 

@@ -97,12 +97,6 @@ def _load_snapshot(snap: EpisodeSnapshots, world, driver, arrays: dict, done, fr
     return k
 
 
-def _digest(path: str | Path | None) -> str | None:
-    import hashlib
-
-    return None if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
                    snapshots: EpisodeSnapshots | None = None) -> EpisodeRecord:
     """Step ``world`` under ``driver`` for up to ``frames`` control steps and record every frame.
@@ -257,12 +251,14 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     snaps = None
     if snapshot is not None:
         from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, DEFAULT_NAV_CHECKPOINT, resolve_checkpoint
+        from warpswarm.export import file_sha256
 
+        policy_file = resolve_checkpoint(policy, DEFAULT_NAV_CHECKPOINT) if policy else ppo
+        loco_file = None if loco in (None, "none") else resolve_checkpoint(loco, DEFAULT_LOCO_CHECKPOINT)
         key = {**episode, "supersample": supersample,
                # the files' contents, not only their names: a retrained checkpoint at the same path is another episode
-               "policy_sha256": _digest(resolve_checkpoint(policy, DEFAULT_NAV_CHECKPOINT) if policy else ppo),
-               "loco_sha256": _digest(None if loco in (None, "none") else
-                                      resolve_checkpoint(loco, DEFAULT_LOCO_CHECKPOINT))}
+               "policy_sha256": None if policy_file is None else file_sha256(policy_file),
+               "loco_sha256": None if loco_file is None else file_sha256(loco_file)}
         snaps = EpisodeSnapshots(path=Path(snapshot), key=key, every_s=float(snapshot_every_s))
     t0 = time.perf_counter()
     record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps)
