@@ -414,18 +414,21 @@ def cast_depth_rays(
     robot_prims: PrimitiveSet,
     noise: NoiseParams,
     frame_counter: wp.array(dtype=wp.int32),
+    robot_offset: int,
     # outputs
     depth: wp.array3d(dtype=float),
 ):
     """Render one depth pixel per thread for every robot camera.
 
-    Launch dim=(n_robots, H, W).
+    Launch dim=(n, H, W): robots ``robot_offset .. robot_offset + n - 1`` (dim=(n_robots, H, W) with offset 0 renders
+    them all; the CPU sensor launches slices of the robots from several threads).
     body_q: [body_count] body poses in the world [m, quat xyzw].
     cam_body: [n_robots] body carrying each camera (the trunk). cam_env: [n_robots] environment of each robot.
     frame_counter: [1] frame index that seeds the noise (read only here, see advance_frame_counter).
     depth: [n_robots, H, W] float32 [m], in [min_range, max_range] (holes read noise.hole_value).
     """
-    robot, row, col = wp.tid()
+    slot, row, col = wp.tid()
+    robot = robot_offset + slot
     height = depth.shape[1]
     width = depth.shape[2]
     env = cam_env[robot]

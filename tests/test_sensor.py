@@ -186,6 +186,22 @@ def test_default_robot_bvh_rebuilds_on_cpu_refits_on_cuda(device):
     assert forced.rebuild_every_frame is False
 
 
+def test_threaded_cpu_render_matches_one_launch(device):
+    """Slices of the robots cast from several threads give the single launch's images, noise and holes included."""
+    poses = [(1.1 * (i % 4), 0.9 * (i // 4), 0.7 * i) for i in range(9)]
+    model, state, trunks, rob = go2_swarm(poses, device, static_boxes=[((2.0, 4.0, 0.4), (3.0, 0.2, 0.4))])
+    ground = [EnvGeometry(ground_height=0.0)]
+    cam = CameraConfig(noise=DepthNoiseConfig(enabled=True, seed=3, hole_prob=0.05))
+    one = DepthSensor(model, trunks, np.zeros(9, int), rob, ground, cam, device=device, cpu_threads=1)
+    many = DepthSensor(model, trunks, np.zeros(9, int), rob, ground, cam, device=device, cpu_threads=3)
+    if device == "cpu":
+        assert len(many._slices) == 9 and one._slices == []
+    for _ in range(2):  # the second frame draws other noise: the counter advances once per render either way
+        np.testing.assert_array_equal(one.render(state).numpy(), many.render(state).numpy())
+    with pytest.raises(ValueError, match="cpu_threads"):
+        DepthSensor(model, trunks, np.zeros(9, int), rob, ground, cam, device=device, cpu_threads=0)
+
+
 def golden_scene(device="cpu"):
     """The golden scene: 3 Go2 robots in two environments with boxes, a cylinder, a sphere and a mesh ramp.
 

@@ -1,12 +1,14 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Depth sensor for every robot of every environment, ray-traced in one Warp launch per frame.
+"""Depth sensor for every robot of every environment, ray-traced by one Warp kernel.
 
 :class:`DepthSensor` reads the robots' collision primitives from a Newton model (trunk box, head cylinder and
 sphere, hip and calf cylinders, thigh boxes, foot spheres), takes the static geometry of each environment as
 :class:`EnvGeometry`, and renders ``[n_robots, H, W]`` float32 depth images into one preallocated
 ``wp.array`` with :mod:`warpswarm_kernels.raycast`. A frame is a refit of the robot BVH plus one ray-casting
 launch (plus one one-thread launch that advances the noise seed when noise is on): no allocation and no host
-round trip, so :meth:`DepthSensor.render` can be captured in a CUDA graph together with the simulation step.
+round trip, so :meth:`DepthSensor.render` can be captured in a CUDA graph together with the simulation step. On the
+CPU, where a Warp kernel runs on one core, the launch is split into slices of the robots cast from several threads
+(``cpu_threads``; same images).
 
 :func:`render_reference_numpy` is an independent, brute-force float64 renderer of the same scene (no BVH,
 no noise) that the tests compare against.
@@ -39,6 +41,15 @@ __all__ = [
     "render_reference_numpy",
     "static_from_model",
 ]
+
+
+def _usable_cores() -> int:
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _f64(value, shape_tail: tuple[int, ...], name: str) -> np.ndarray:
@@ -394,6 +405,9 @@ class DepthSensor:
             (``benchmarks/depth_bvh.py``, ``benchmarks/results/depth_bvh_cpu.json``). Same images either way (see
             also :meth:`rebuild_robot_bvh`).
         block_dim: CUDA threads per block of the ray-casting launch.
+        cpu_threads: on the CPU, threads that cast the rays, each launching slices of the robots (Warp's CPU
+            kernels run on one core); None (default): one per core this process may run on. Same images for any
+            count; ignored on CUDA.
     """
 
     def __init__(
@@ -409,6 +423,7 @@ class DepthSensor:
         env_origin: np.ndarray | None = None,
         rebuild_every_frame: bool | None = None,
         block_dim: int = BLOCK_DIM,
+        cpu_threads: int | None = None,
     ):
         origins = np.zeros((len(static), 3)) if env_origin is None else np.asarray(env_origin, dtype=np.float64)
         if origins.shape != (len(static), 3):
@@ -429,6 +444,7 @@ class DepthSensor:
             device=wp.get_device(device if device is not None else model.device),
             rebuild_every_frame=rebuild_every_frame,
             block_dim=block_dim,
+            cpu_threads=cpu_threads,
         )
 
     @classmethod
@@ -444,6 +460,7 @@ class DepthSensor:
         *,
         rebuild_every_frame: bool | None = None,
         block_dim: int = BLOCK_DIM,
+        cpu_threads: int | None = None,
     ) -> DepthSensor:
         """Build a sensor without a Newton model, from raw primitive tables.
 
@@ -457,6 +474,7 @@ class DepthSensor:
             device: Warp device.
             rebuild_every_frame: see :class:`DepthSensor`.
             block_dim: see :class:`DepthSensor`.
+            cpu_threads: see :class:`DepthSensor`.
 
         Returns:
             The sensor; :meth:`render` takes any object with a ``body_q`` attribute.
@@ -472,6 +490,7 @@ class DepthSensor:
             device=wp.get_device(device),
             rebuild_every_frame=rebuild_every_frame,
             block_dim=block_dim,
+            cpu_threads=cpu_threads,
         )
         return sensor
 
@@ -487,6 +506,7 @@ class DepthSensor:
         device: wp.Device,
         rebuild_every_frame: bool | None,
         block_dim: int = BLOCK_DIM,
+        cpu_threads: int | None = None,
     ) -> None:
         cam_body = np.asarray(cam_body, dtype=np.int32).reshape(-1)
         cam_env = np.asarray(cam_env, dtype=np.int32).reshape(-1)
@@ -506,6 +526,13 @@ class DepthSensor:
         self.device = device
         self.rebuild_every_frame = not device.is_cuda if rebuild_every_frame is None else bool(rebuild_every_frame)
         self.block_dim = block_dim
+        if cpu_threads is not None and int(cpu_threads) < 1:
+            raise ValueError(f"cpu_threads must be at least 1, got {cpu_threads}")
+        self.cpu_threads = 1 if device.is_cuda else int(cpu_threads or _usable_cores())
+        # slices of the robots: a few per thread, so a crowded slice (long BVH walks) does not hold up the others
+        bounds = np.linspace(0, self.n_robots, min(self.n_robots, 4 * self.cpu_threads) + 1).round().astype(int)
+        self._slices = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])] if self.cpu_threads > 1 else []
+        self._pool = None
         self.cam_body_np = cam_body
         self.cam_env_np = cam_env
         self.robot_table = robots
@@ -656,28 +683,36 @@ class DepthSensor:
         """
         out = self.depth if out is None else out
         self.update_robot_bvh(state, rebuild=self.rebuild_every_frame)
-        wp.launch(
-            rc.cast_depth_rays,
-            dim=(self.n_robots, self.camera.height, self.camera.width),
-            inputs=[
-                state.body_q,
-                self.cam_body,
-                self.cam_env,
-                self._camera,
-                self._ground,
-                self._static,
-                self._meshes,
-                self._robots,
-                self._noise,
-                self.frame_counter,
-            ],
-            outputs=[out],
-            device=self.device,
-            block_dim=self.block_dim,
-        )
+        inputs = [state.body_q, self.cam_body, self.cam_env, self._camera, self._ground, self._static, self._meshes,
+                  self._robots, self._noise, self.frame_counter]
+        if not self._slices:
+            wp.launch(rc.cast_depth_rays, dim=(self.n_robots, self.camera.height, self.camera.width),
+                      inputs=[*inputs, 0], outputs=[out], device=self.device, block_dim=self.block_dim)
+        else:
+            self._render_threaded(inputs, out)
         if self.camera.noise.enabled:
             wp.launch(rc.advance_frame_counter, dim=1, outputs=[self.frame_counter], device=self.device)
         return out
+
+    def _render_threaded(self, inputs: list, out: wp.array) -> None:
+        # Warp calls a CPU kernel through ctypes, which lets go of the GIL: launches from several threads run on
+        # several cores. Each slice writes only its own robots' rows of ``out``.
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            # the first launch loads the module; do it here, on this thread, before the workers launch
+            first, count = self._slices[0]
+            self._launch_slice(inputs, out, first, count)
+            self._pool = ThreadPoolExecutor(self.cpu_threads, thread_name_prefix="depth")
+            rest = self._slices[1:]
+        else:
+            rest = self._slices
+        for job in [self._pool.submit(self._launch_slice, inputs, out, a, n) for a, n in rest]:
+            job.result()
+
+    def _launch_slice(self, inputs: list, out: wp.array, first: int, count: int) -> None:
+        wp.launch(rc.cast_depth_rays, dim=(count, self.camera.height, self.camera.width), inputs=[*inputs, first],
+                  outputs=[out], device=self.device)
 
     def reset_noise(self, frame: int = 0) -> None:
         """Restart the noise stream at ``frame`` (host write; do it outside graph capture)."""
