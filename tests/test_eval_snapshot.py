@@ -75,3 +75,28 @@ def test_snapshot_with_a_retrained_policy_at_the_same_path_is_refused(tmp_path, 
     policy.write_bytes(policy.read_bytes() + b"\0")  # another file under the same name
     with pytest.raises(EvalError, match="another episode.*policy_sha256"):
         evaluate(SCENE, N, snapshot=snap, **kw)
+
+
+def test_snapshot_holds_the_metrics_and_a_recorded_one_is_taken_up(tmp_path, monkeypatch):
+    """The evaluation's snapshot keeps the metrics' state, not the frames; a snapshot that ``record_episode`` wrote
+    (the frames, as before the metrics were streamed) resumes to the same result, its frames fed to the metrics."""
+    import torch
+
+    import warpswarm.evaluate as ev
+
+    kw = {"seconds": SECONDS, "device": "cpu", "progress": False, "policy": "default"}
+    whole = evaluate(SCENE, N, **kw)
+
+    small = tmp_path / "metrics.snapshot.pt"
+    _killed_evaluation(monkeypatch, 20, small, **kw)
+    saved = torch.load(small, weights_only=True)
+    assert "metrics" in saved and "frames" not in saved and saved["frame"] == 20
+
+    recorded = tmp_path / "frames.snapshot.pt"
+    with monkeypatch.context() as m:
+        m.setattr(ev, "run_episode", lambda world, driver, frames, **k: ev.record_episode(world, driver, frames, **k))
+        _killed_evaluation(monkeypatch, 29, recorded, **kw)
+    assert "frames" in torch.load(recorded, weights_only=True)
+    resumed = evaluate(SCENE, N, snapshot=recorded, **kw)
+    assert resumed["config"]["resumed_at_frame"] == 29
+    assert resumed["per_seed"] == whole["per_seed"]

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from warpswarm.metrics import (
+    EpisodeMetrics,
     EpisodeRecord,
     event_frames,
     mean_speed,
@@ -164,3 +165,75 @@ def test_record_shape_check():
     with pytest.raises(ValueError, match="pos"):
         EpisodeRecord(t=np.zeros(3), pos=np.zeros((3, 2, 3)), rpy=np.zeros((3, 2, 3)), vel=np.zeros((3, 2, 2)),
                       in_goal=np.zeros((3, 2), bool), robot_env=np.zeros(2, int))
+
+
+def _busy_record(seed: int = 0) -> EpisodeRecord:
+    """12 robots in two environments wandering among obstacles: contacts, passes, successes and turnovers."""
+    rng = np.random.default_rng(seed)
+    T, n = 300, 12
+    heading = rng.uniform(-np.pi, np.pi, n) + np.cumsum(rng.normal(0.0, 0.15, (T, n)), axis=0)
+    vel = 0.8 * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    pos = rng.uniform(-2.0, 2.0, (n, 2)) + np.cumsum(vel * DT, axis=0)
+    pos = 3.0 - np.abs((pos + 3.0) % 12.0 - 6.0)  # reflect into [-3, 3]: they keep meeting
+    rpy = np.zeros((T, n, 3))
+    rpy[120:, 3, 0] = 0.7  # robot 3 turns over at frame 120
+    rpy[200:, 5, 1] = -0.6  # robot 5 tilts at 200, after its success
+    in_goal = np.linalg.norm(pos - np.array([2.0, 2.0]), axis=-1) < 0.8
+    in_goal[150:, 3] = True  # in goal after its turnover: still a turnover
+    in_goal[100:, 5] = True
+    env = np.repeat([0, 1], n // 2)
+    return EpisodeRecord(t=(np.arange(T) + 1) * DT, pos=pos, rpy=rpy, vel=vel, in_goal=in_goal, robot_env=env,
+                         cylinders=[np.array([[0.0, 0.0, 0.5]]), np.zeros((0, 3))],
+                         boxes=[np.array([[1.5, -1.5, 0.3, 0.6, 0.2]]), np.array([[0.0, 1.0, 0.0, 1.0, 0.3]])],
+                         horizon=T * DT)
+
+
+def test_streamed_metrics_equal_the_recorded_ones_across_a_snapshot():
+    """EpisodeMetrics fed frame by frame, its state saved and loaded into a fresh one halfway (as an episode snapshot
+    does), gives summarize()'s dict and the same traces."""
+    import torch
+
+    rec = _busy_record()
+    expected, prox = summarize(rec), proximity(rec)
+    assert expected["outcomes"]["turnover"] >= 1 and expected["outcomes"]["success"] >= 1
+    assert expected["robot_collisions"] > 0 and expected["obstacle_collisions"] > 0 and expected["head_on_passes"] > 0
+
+    def fresh():
+        return EpisodeMetrics(rec.robot_env, rec.cylinders, rec.boxes, dt=DT, horizon=rec.horizon)
+
+    first = fresh()
+    for k in range(137):
+        first.add(rec.pos[k], rec.rpy[k], rec.vel[k], rec.in_goal[k])
+    first.summary()  # a look at the running metrics leaves the scan as it was
+    state = torch.load(_roundtrip(first.state_dict()), weights_only=True)
+    second = fresh()
+    second.load_state_dict(state)
+    for k in range(137, rec.n_frames):
+        second.add(rec.pos[k], rec.rpy[k], rec.vel[k], rec.in_goal[k])
+    got = second.summary()
+    assert got.pop("mean_speed_mps") == pytest.approx(expected.pop("mean_speed_mps"), rel=1e-12)
+    assert got == expected
+    np.testing.assert_array_equal(second.proximity().min_robot_distance, prox.min_robot_distance)
+    np.testing.assert_array_equal(second.proximity().min_obstacle_distance, prox.min_obstacle_distance)
+    for a, b in zip(second.event_frames(), event_frames(rec), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(second.progress_curve()[1], progress_curve(rec)[1])
+
+
+def _roundtrip(state):
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(_tensors(state), buf)
+    buf.seek(0)
+    return buf
+
+
+def _tensors(x):
+    import torch
+
+    if isinstance(x, dict):
+        return {k: _tensors(v) for k, v in x.items()}
+    return torch.from_numpy(x) if isinstance(x, np.ndarray) else x

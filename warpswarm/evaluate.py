@@ -26,11 +26,8 @@ import numpy as np
 from warpswarm.metrics import (
     OBSTACLE_SAFETY_DISTANCE,
     ROBOT_SAFETY_DISTANCE,
+    EpisodeMetrics,
     EpisodeRecord,
-    event_frames,
-    progress_curve,
-    proximity,
-    summarize,
 )
 
 
@@ -60,22 +57,29 @@ class EpisodeSnapshots:
     earlier_wall_s: float = 0.0
 
 
-def _save_snapshot(snap: EpisodeSnapshots, world, driver, k: int, arrays: dict, done, wall_s: float) -> None:
+def _save_snapshot(snap: EpisodeSnapshots, world, driver, k: int, payload: dict, done, wall_s: float) -> None:
     import torch
 
     from warpswarm.checkpoints import world_state_to_tensors
     from warpswarm.runs import torch_save_atomic
 
-    # the recorded frames hold float32 simulator values: float32 here loses nothing and halves the file
-    frames = {name: torch.from_numpy(a[:k].astype(np.float32 if a.dtype == np.float64 else a.dtype))
-              for name, a in arrays.items()}
-    torch_save_atomic({"key": snap.key, "frame": k, "frames": frames, "done": torch.from_numpy(done.copy()),
+    torch_save_atomic({"key": snap.key, "frame": k, **_to_tensors(payload), "done": torch.from_numpy(done.copy()),
                        "wall_s": wall_s, "world": world_state_to_tensors(world), "driver": driver.state_dict()},
                       snap.path)
 
 
-def _load_snapshot(snap: EpisodeSnapshots, world, driver, arrays: dict, done, frames: int) -> int:
-    """Restore ``snap.path`` into the world, the driver and the frame arrays; returns the frame to continue at."""
+def _to_tensors(x):
+    import torch
+
+    if isinstance(x, dict):
+        return {k: _to_tensors(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_to_tensors(v) for v in x]
+    return torch.from_numpy(np.ascontiguousarray(x)) if isinstance(x, np.ndarray) else x
+
+
+def _load_snapshot(snap: EpisodeSnapshots, world, driver, done, frames: int) -> tuple[int, dict]:
+    """Restore ``snap.path`` into the world, the driver and ``done``; returns (the frame to continue at, the file)."""
     import torch
 
     from warpswarm.checkpoints import world_state_from_tensors
@@ -90,11 +94,45 @@ def _load_snapshot(snap: EpisodeSnapshots, world, driver, arrays: dict, done, fr
         raise EvalError(f"snapshot {snap.path} is at frame {k}, past this horizon of {frames} frames")
     world_state_from_tensors(world, saved["world"])
     driver.load_state_dict(saved["driver"])
-    for name, a in arrays.items():
-        a[:k] = saved["frames"][name].numpy()
     done[:] = saved["done"].numpy()
     snap.resumed_frame, snap.earlier_wall_s = k, float(saved["wall_s"])
-    return k
+    return k, saved
+
+
+def _episode_loop(world, driver, frames: int, on_frame, *, progress: bool, stop_when_done: bool,
+                  snapshots: EpisodeSnapshots | None, done: np.ndarray, first: int, payload) -> int:
+    """Step frames ``first .. frames - 1`` (``on_frame(k)`` after each), snapshot ``payload()`` on the way; returns
+    the number of frames the episode has when it stops."""
+    from tqdm import tqdm
+
+    n = world.n_robots
+    last = frames
+    t0 = last_save = time.perf_counter()
+    bar = tqdm(range(first, frames), desc="evaluating", unit="frame", disable=not progress, leave=False,
+               initial=first, total=frames)
+    for k in bar:
+        if hasattr(driver, "active"):
+            driver.active = ~done
+        driver.act()
+        world.step()
+        done |= on_frame(k)
+        if progress and k % 30 == 0:
+            bar.set_postfix(done=f"{int(done.sum())}/{n}")
+        if stop_when_done and done.all():
+            last = k + 1
+            break
+        now = time.perf_counter()
+        if snapshots is not None and now - last_save >= snapshots.every_s:
+            _save_snapshot(snapshots, world, driver, k + 1, payload(k + 1), done,
+                           snapshots.earlier_wall_s + now - t0)
+            last_save = time.perf_counter()
+    bar.close()
+    return last
+
+
+def _frame_of(world) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    rs = world.robot_state
+    return rs.pos.numpy()[:, :2], rs.rpy.numpy(), rs.lin_vel.numpy()[:, :2], world.reached_goal()
 
 
 def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
@@ -107,55 +145,96 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
         frames: horizon in 60 Hz control steps.
         progress: show a tqdm bar over the frames.
         stop_when_done: stop once every robot has succeeded or turned over.
-        snapshots: save the episode every ``snapshots.every_s`` seconds and continue from ``snapshots.path``
-            when it exists (:class:`EpisodeSnapshots`).
+        snapshots: save the episode (with every recorded frame) every ``snapshots.every_s`` seconds and continue from
+            ``snapshots.path`` when it exists (:class:`EpisodeSnapshots`); :func:`run_episode` keeps only the
+            metrics, and its snapshots stay small.
 
     Returns:
         The :class:`EpisodeRecord` (obstacles from the world's scenes).
     """
-    from tqdm import tqdm
-
     from warpswarm.nav_train import scene_obstacles_xy
     from warpswarm.world import CONTROL_DT
 
     n = world.n_robots
     arrays = {"pos": np.zeros((frames, n, 2)), "rpy": np.zeros((frames, n, 3)), "vel": np.zeros((frames, n, 2)),
               "in_goal": np.zeros((frames, n), dtype=bool)}
-    pos, rpy, vel, in_goal = arrays["pos"], arrays["rpy"], arrays["vel"], arrays["in_goal"]
     done = np.zeros(n, dtype=bool)
     first = 0
     if snapshots is not None and Path(snapshots.path).is_file():
-        first = _load_snapshot(snapshots, world, driver, arrays, done, frames)
-    last = frames
-    t0 = last_save = time.perf_counter()
-    bar = tqdm(range(first, frames), desc="evaluating", unit="frame", disable=not progress, leave=False,
-               initial=first, total=frames)
-    for k in bar:
-        if hasattr(driver, "active"):
-            driver.active = ~done
-        driver.act()
-        world.step()
-        rs = world.robot_state
-        pos[k] = rs.pos.numpy()[:, :2]
-        rpy[k] = rs.rpy.numpy()
-        vel[k] = rs.lin_vel.numpy()[:, :2]
-        in_goal[k] = world.reached_goal()
-        done |= in_goal[k] | world.turned_over()
-        if progress and k % 30 == 0:
-            bar.set_postfix(done=f"{int(done.sum())}/{n}")
-        if stop_when_done and done.all():
-            last = k + 1
-            break
-        now = time.perf_counter()
-        if snapshots is not None and now - last_save >= snapshots.every_s:
-            _save_snapshot(snapshots, world, driver, k + 1, arrays, done, snapshots.earlier_wall_s + now - t0)
-            last_save = time.perf_counter()
-    bar.close()
+        first, saved = _load_snapshot(snapshots, world, driver, done, frames)
+        if "frames" not in saved:
+            raise EvalError(f"snapshot {snapshots.path} holds metrics, not the frames a record needs")
+        for name, a in arrays.items():
+            a[:first] = saved["frames"][name].numpy()
+
+    def on_frame(k: int) -> np.ndarray:
+        pos, rpy, vel, in_goal = _frame_of(world)
+        arrays["pos"][k], arrays["rpy"][k], arrays["vel"][k], arrays["in_goal"][k] = pos, rpy, vel, in_goal
+        return in_goal | world.turned_over()
+
+    def payload(k: int) -> dict:
+        # the recorded frames hold float32 simulator values: float32 here loses nothing and halves the file
+        return {"frames": {name: a[:k].astype(np.float32 if a.dtype == np.float64 else a.dtype)
+                           for name, a in arrays.items()}}
+
+    last = _episode_loop(world, driver, frames, on_frame, progress=progress, stop_when_done=stop_when_done,
+                         snapshots=snapshots, done=done, first=first, payload=payload)
     geometry = [scene_obstacles_xy(s) for s in world.scenes]
     horizon = frames * CONTROL_DT
-    return EpisodeRecord(t=(np.arange(last) + 1) * CONTROL_DT, pos=pos[:last], rpy=rpy[:last], vel=vel[:last],
-                         in_goal=in_goal[:last], robot_env=world.layout.robot_env, cylinders=[g[0] for g in geometry],
-                         boxes=[g[1] for g in geometry], horizon=horizon)
+    a = arrays
+    return EpisodeRecord(t=(np.arange(last) + 1) * CONTROL_DT, pos=a["pos"][:last], rpy=a["rpy"][:last],
+                         vel=a["vel"][:last], in_goal=a["in_goal"][:last], robot_env=world.layout.robot_env,
+                         cylinders=[g[0] for g in geometry], boxes=[g[1] for g in geometry], horizon=horizon)
+
+
+def run_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
+                snapshots: EpisodeSnapshots | None = None) -> list[EpisodeMetrics]:
+    """Step ``world`` under ``driver`` like :func:`record_episode`, gathering each environment's metrics as it goes
+    (:class:`warpswarm.metrics.EpisodeMetrics`) instead of recording the trajectories.
+
+    Its snapshots hold the metrics' state, a few MB where a recorded 512-robot maze episode's frames take 200 MB;
+    a snapshot :func:`record_episode` wrote (with the frames) is taken up too: its frames are fed to the metrics.
+
+    Returns:
+        One :class:`EpisodeMetrics` per environment (environment ``e``'s robots, in order, renumbered 0).
+    """
+    from warpswarm.nav_train import scene_obstacles_xy
+    from warpswarm.world import CONTROL_DT
+
+    n = world.n_robots
+    env = np.asarray(world.layout.robot_env)
+    geometry = [scene_obstacles_xy(s) for s in world.scenes]
+    sel = [np.flatnonzero(env == e) for e in range(len(geometry))]
+    metrics = [EpisodeMetrics(np.zeros(s.size, dtype=np.int64), [g[0]], [g[1]], dt=CONTROL_DT,
+                              horizon=frames * CONTROL_DT) for s, g in zip(sel, geometry, strict=True)]
+
+    def feed(pos, rpy, vel, in_goal) -> None:
+        for s, m in zip(sel, metrics, strict=True):
+            m.add(pos[s], rpy[s], vel[s], in_goal[s])
+
+    done = np.zeros(n, dtype=bool)
+    first = 0
+    if snapshots is not None and Path(snapshots.path).is_file():
+        first, saved = _load_snapshot(snapshots, world, driver, done, frames)
+        if "metrics" in saved:
+            for m, state in zip(metrics, saved["metrics"], strict=True):
+                m.load_state_dict(state)
+        else:  # written by record_episode: feed its frames
+            f = {name: saved["frames"][name].numpy() for name in ("pos", "rpy", "vel", "in_goal")}
+            for k in range(first):
+                feed(f["pos"][k].astype(np.float64), f["rpy"][k].astype(np.float64), f["vel"][k].astype(np.float64),
+                     f["in_goal"][k])
+        del saved
+
+    def on_frame(k: int) -> np.ndarray:
+        pos, rpy, vel, in_goal = _frame_of(world)
+        feed(np.asarray(pos, np.float64), np.asarray(rpy, np.float64), np.asarray(vel, np.float64), in_goal)
+        return in_goal | world.turned_over()
+
+    _episode_loop(world, driver, frames, on_frame, progress=progress, stop_when_done=stop_when_done,
+                  snapshots=snapshots, done=done, first=first,
+                  payload=lambda k: {"metrics": [m.state_dict() for m in metrics]})
+    return metrics
 
 
 def _aggregate(per_seed: list[dict]) -> dict:
@@ -261,23 +340,22 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
                "loco_sha256": None if loco_file is None else file_sha256(loco_file)}
         snaps = EpisodeSnapshots(path=Path(snapshot), key=key, every_s=float(snapshot_every_s))
     t0 = time.perf_counter()
-    record = record_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps)
+    metrics = run_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps)
     wall = time.perf_counter() - t0 + (snaps.earlier_wall_s if snaps is not None else 0.0)
     per_seed, traces = [], []
-    for e in range(seeds):
-        sub = record.env_subset(e)
-        prox = proximity(sub)
-        summary = summarize(sub, prox)
+    for e, m in enumerate(metrics):
+        prox = m.proximity()
+        summary = m.summary(prox)
         summary["seed"] = [seed, e]
         per_seed.append(summary)
-        t, share = progress_curve(sub)
+        t, share = m.progress_curve()
         traces.append({"t": t, "share": share, "min_robot": prox.min_robot_distance,
-                       "min_obstacle": prox.min_obstacle_distance, "event_frames": event_frames(sub)})
+                       "min_obstacle": prox.min_obstacle_distance, "event_frames": m.event_frames()})
     from warpswarm.bench import device_name
 
     config = {**episode, "device": str(world.device), "card": device_name(str(world.device)),
               "date": time.strftime("%Y-%m-%d"), "wall_s": round(wall, 2),
-              "sim_frames_per_s": round(record.n_frames / wall, 1) if wall > 0 else None}
+              "sim_frames_per_s": round(metrics[0].frames / wall, 1) if wall > 0 else None}
     if snaps is not None and snaps.resumed_frame:
         config["resumed_at_frame"] = snaps.resumed_frame  # wall_s counts every process of the episode
     return {"config": config, "per_seed": per_seed, "aggregate": _aggregate(per_seed), "traces": traces}

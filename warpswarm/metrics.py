@@ -2,7 +2,8 @@
 """Swarm navigation metrics computed from recorded trajectories (pure numpy, no simulator needed).
 
 An :class:`EpisodeRecord` holds what an evaluation rollout saw at every recorded frame; every metric is a function of
-it, so the metrics are testable on scripted trajectories. Definitions (all in the environment frame, xy plane):
+it, so the metrics are testable on scripted trajectories. :class:`EpisodeMetrics` gathers the same metrics frame by
+frame during a rollout (the evaluation does that, so a long episode's snapshot need not carry its trajectories). Definitions (all in the environment frame, xy plane):
 
 - **Success / turnover / timeout** (paper Fig. 3): a robot succeeds at the first frame it is inside its goal region;
   it turns over at the first frame its roll or pitch exceeds :data:`TURNOVER_ANGLE` *before* it succeeded; it times
@@ -199,15 +200,20 @@ def outcome_counts(record: EpisodeRecord) -> dict[str, int]:
 
 def progress_curve(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
     """Task progress rate over time: (t [T], share [T] of all robots that have succeeded by each frame)."""
-    success, _ = event_frames(record)
-    frames = np.arange(record.n_frames)
-    share = (success[None, :] <= frames[:, None]).mean(axis=1) if record.n_robots else np.zeros(record.n_frames)
-    return record.t, share
+    return record.t, _progress_share(event_frames(record)[0], record.n_frames)
+
+
+def _progress_share(success: np.ndarray, T: int) -> np.ndarray:
+    frames = np.arange(T)
+    return (success[None, :] <= frames[:, None]).mean(axis=1) if success.size else np.zeros(T)
 
 
 def time_to_fraction(record: EpisodeRecord, fraction: float) -> float | None:
     """Time [s] at which at least ``fraction`` of the robots have succeeded, ``None`` if never."""
-    t, share = progress_curve(record)
+    return _time_to_fraction(record.t, _progress_share(event_frames(record)[0], record.n_frames), fraction)
+
+
+def _time_to_fraction(t: np.ndarray, share: np.ndarray, fraction: float) -> float | None:
     hit = np.flatnonzero(share >= fraction - 1e-12)
     return float(t[hit[0]]) if hit.size else None
 
@@ -262,80 +268,138 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def proximity(record: EpisodeRecord) -> ProximityStats:
-    """Distances, collision events and head-on passes in one scan over the frames (O(T n^2) time, O(n^2) memory)."""
-    T, n = record.n_frames, record.n_robots
-    r = record.robot_radius
-    part = participating(record)
-    same_env = record.robot_env[:, None] == record.robot_env[None, :]
-    upper = np.triu(np.ones((n, n), dtype=bool), k=1) & same_env
-    n_obs = [len(c) + len(b) for c, b in zip(record.cylinders, record.boxes, strict=False)]
-    max_obs = max(n_obs, default=0)
+class ProximityScan:
+    """The proximity metrics one frame at a time: :func:`proximity` is a scan over a record's frames, and
+    :class:`EpisodeMetrics` runs the same scan during a rollout, so a long episode's snapshot needs this state (contact
+    flags, open encounters) instead of its trajectories.
 
-    min_rr = np.full(T, np.nan)
-    min_ro = np.full(T, np.nan)
-    rr_prev = np.zeros((n, n), dtype=bool)
-    ro_prev = np.zeros((n, max_obs), dtype=bool)
-    rr_events = ro_events = 0
-    # open encounters: per pair the closest distance so far and the state at that frame
-    open_ = np.zeros((n, n), dtype=bool)
-    best_d = np.full((n, n), np.inf)
-    best_frame = np.zeros((n, n), dtype=np.int64)
-    passes = right = left = 0
+    Args:
+        robot_env: [n] environment of each robot.
+        cylinders, boxes: per environment, as in :class:`EpisodeRecord`.
+        robot_radius: disc radius of a robot [m].
+    """
 
-    def close(pairs: np.ndarray, last_frame: int) -> None:
-        nonlocal passes, right, left
+    def __init__(self, robot_env: np.ndarray, cylinders: list, boxes: list, robot_radius: float = ROBOT_RADIUS):
+        self.robot_env = np.asarray(robot_env, dtype=np.int64)
+        n = self.n = self.robot_env.size
+        self.cylinders, self.boxes, self.r = cylinders, boxes, float(robot_radius)
+        self.upper = np.triu(np.ones((n, n), dtype=bool), k=1) & (self.robot_env[:, None] == self.robot_env[None, :])
+        self.n_obs = [len(c) + len(b) for c, b in zip(cylinders, boxes, strict=False)]
+        self.max_obs = max(self.n_obs, default=0)
+        self.frames = 0
+        self.min_rr: list[float] = []
+        self.min_ro: list[float] = []
+        self.rr_prev = np.zeros((n, n), dtype=bool)
+        self.ro_prev = np.zeros((n, self.max_obs), dtype=bool)
+        self.rr_events = self.ro_events = 0
+        # open encounters: per pair the closest distance so far and, at that frame, both velocities and p_j - p_i
+        self.open = np.zeros((n, n), dtype=bool)
+        self.best_d = np.full((n, n), np.inf)
+        self.best_frame = np.zeros((n, n), dtype=np.int64)
+        self.best_vi = np.zeros((n, n, 2))
+        self.best_vj = np.zeros((n, n, 2))
+        self.best_dp = np.zeros((n, n, 2))
+        self.passes = self.right = self.left = 0
+
+    def _close(self, pairs: np.ndarray, last_frame: int) -> None:
         i, j = np.nonzero(pairs)
-        f = best_frame[i, j]
-        keep = f < last_frame  # closest approach strictly before the encounter's last frame: they separated
-        i, j, f = i[keep], j[keep], f[keep]
-        vi, vj = record.vel[f, i], record.vel[f, j]
+        keep = self.best_frame[i, j] < last_frame  # closest approach strictly before the last frame: they separated
+        i, j = i[keep], j[keep]
+        vi, vj, d = self.best_vi[i, j], self.best_vj[i, j], self.best_dp[i, j]
         si, sj = np.linalg.norm(vi, axis=-1), np.linalg.norm(vj, axis=-1)
         cos = np.sum(vi * vj, axis=-1) / np.maximum(si * sj, 1e-12)
         head_on = (si > PASS_MIN_SPEED) & (sj > PASS_MIN_SPEED) & (cos < PASS_OPPOSING_COS)
-        d = record.pos[f, j] - record.pos[f, i]
         ci, cj = _cross(vi, d), _cross(vj, -d)
-        passes += int(head_on.sum())
-        right += int((head_on & (ci > 0) & (cj > 0)).sum())
-        left += int((head_on & (ci < 0) & (cj < 0)).sum())
+        self.passes += int(head_on.sum())
+        self.right += int((head_on & (ci > 0) & (cj > 0)).sum())
+        self.left += int((head_on & (ci < 0) & (cj < 0)).sum())
 
-    for k in range(T):
-        p = record.pos[k]
-        both = upper & part[k][:, None] & part[k][None, :]
-        dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-        if both.any():
-            min_rr[k] = dist[both].min()
+    def add(self, pos: np.ndarray, vel: np.ndarray, part: np.ndarray) -> None:
+        """Scan one frame: ``pos`` [n, 2] and ``vel`` [n, 2] of every robot, ``part`` [n] bool: it takes part."""
+        k, r = self.frames, self.r
+        p = np.asarray(pos, dtype=np.float64)
+        v = np.asarray(vel, dtype=np.float64)
+        both = self.upper & part[:, None] & part[None, :]
+        dp = p[None, :, :] - p[:, None, :]  # [i, j] = p_j - p_i
+        dist = np.linalg.norm(-dp, axis=-1)
+        self.min_rr.append(float(dist[both].min()) if both.any() else math.nan)
         contact = both & (dist < 2.0 * r)
-        rr_events += int((contact & ~rr_prev).sum())
-        rr_prev = contact
+        self.rr_events += int((contact & ~self.rr_prev).sum())
+        self.rr_prev = contact
 
         near = both & (dist < PASS_RADIUS)
-        ended = open_ & ~near
+        ended = self.open & ~near
         if ended.any():
-            close(ended, k - 1)
-        starts = near & ~open_
-        best_d[starts] = np.inf
-        closer = near & (dist < best_d)
-        best_d[closer] = dist[closer]
-        best_frame[closer] = k
-        open_ = near
+            self._close(ended, k - 1)
+        starts = near & ~self.open
+        self.best_d[starts] = np.inf
+        closer = near & (dist < self.best_d)
+        self.best_d[closer] = dist[closer]
+        self.best_frame[closer] = k
+        ci, cj = np.nonzero(closer)
+        self.best_vi[ci, cj], self.best_vj[ci, cj], self.best_dp[ci, cj] = v[ci], v[cj], dp[ci, cj]
+        self.open = near
 
-        if max_obs:
-            ro_dist = np.full((n, max_obs), np.inf)
-            for e, (cyl, box) in enumerate(zip(record.cylinders, record.boxes, strict=False)):
-                sel = np.flatnonzero(record.robot_env == e)
-                if sel.size and n_obs[e]:
-                    ro_dist[sel, :n_obs[e]] = obstacle_distance(p[sel], cyl, box)[0]
-            ro_dist[~part[k]] = np.inf
+        min_ro = math.nan
+        if self.max_obs:
+            ro_dist = np.full((self.n, self.max_obs), np.inf)
+            for e, (cyl, box) in enumerate(zip(self.cylinders, self.boxes, strict=False)):
+                sel = np.flatnonzero(self.robot_env == e)
+                if sel.size and self.n_obs[e]:
+                    ro_dist[sel, :self.n_obs[e]] = obstacle_distance(p[sel], cyl, box)[0]
+            ro_dist[~part] = np.inf
             if np.isfinite(ro_dist).any():
-                min_ro[k] = ro_dist.min()
+                min_ro = float(ro_dist.min())
             contact_o = ro_dist < r
-            ro_events += int((contact_o & ~ro_prev).sum())
-            ro_prev = contact_o
-    if open_.any():
-        close(open_, T - 1)
-    return ProximityStats(min_robot_distance=min_rr, min_obstacle_distance=min_ro, robot_collisions=rr_events,
-                          obstacle_collisions=ro_events, passes=passes, right_passes=right, left_passes=left)
+            self.ro_events += int((contact_o & ~self.ro_prev).sum())
+            self.ro_prev = contact_o
+        self.min_ro.append(min_ro)
+        self.frames += 1
+
+    def stats(self) -> ProximityStats:
+        """The metrics of the frames scanned so far (encounters still open are closed at the last frame)."""
+        passes, right, left = self.passes, self.right, self.left
+        if self.open.any():
+            self._close(self.open, self.frames - 1)
+        out = ProximityStats(min_robot_distance=np.asarray(self.min_rr, dtype=np.float64),
+                             min_obstacle_distance=np.asarray(self.min_ro, dtype=np.float64),
+                             robot_collisions=self.rr_events, obstacle_collisions=self.ro_events,
+                             passes=self.passes, right_passes=self.right, left_passes=self.left)
+        self.passes, self.right, self.left = passes, right, left  # the scan may go on
+        return out
+
+    def state_dict(self) -> dict:
+        """The scan's state as numpy arrays and numbers (open encounters only, so it stays small)."""
+        i, j = np.nonzero(self.open)
+        return {"frames": self.frames, "min_rr": np.asarray(self.min_rr), "min_ro": np.asarray(self.min_ro),
+                "rr_prev": np.argwhere(self.rr_prev), "ro_prev": np.argwhere(self.ro_prev),
+                "events": np.array([self.rr_events, self.ro_events, self.passes, self.right, self.left]),
+                "open": np.stack([i, j], axis=1), "best_d": self.best_d[i, j], "best_frame": self.best_frame[i, j],
+                "best_vi": self.best_vi[i, j], "best_vj": self.best_vj[i, j], "best_dp": self.best_dp[i, j]}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output into a scan built for the same robots and obstacles."""
+        self.frames = int(state["frames"])
+        self.min_rr, self.min_ro = [float(x) for x in state["min_rr"]], [float(x) for x in state["min_ro"]]
+        self.rr_prev[:] = False
+        self.ro_prev[:] = False
+        self.rr_prev[tuple(np.asarray(state["rr_prev"]).T)] = True
+        self.ro_prev[tuple(np.asarray(state["ro_prev"]).T)] = True
+        self.rr_events, self.ro_events, self.passes, self.right, self.left = (int(x) for x in state["events"])
+        self.open[:] = False
+        ij = tuple(np.asarray(state["open"]).T)
+        self.open[ij] = True
+        self.best_d[ij], self.best_frame[ij] = state["best_d"], state["best_frame"]
+        self.best_vi[ij], self.best_vj[ij], self.best_dp[ij] = state["best_vi"], state["best_vj"], state["best_dp"]
+
+
+def proximity(record: EpisodeRecord) -> ProximityStats:
+    """Distances, collision events and head-on passes in one scan over the frames (O(T n^2) time, O(n^2) memory)."""
+    scan = ProximityScan(record.robot_env, record.cylinders, record.boxes, record.robot_radius)
+    part = participating(record)
+    for k in range(record.n_frames):
+        scan.add(record.pos[k], record.vel[k], part[k])
+    return scan.stats()
 
 
 # ---------------------------------------------------------------------------------------------------- summary
@@ -346,28 +410,113 @@ def _finite_or_none(x: float) -> float | None:
 def summarize(record: EpisodeRecord, proximity_stats: ProximityStats | None = None) -> dict:
     """Every metric of one episode as a JSON-serialisable dict (``None`` for undefined values, never NaN)."""
     prox = proximity_stats if proximity_stats is not None else proximity(record)
-    counts = outcome_counts(record)
-    n = record.n_robots
+    success, turnover = event_frames(record)
+    return _summary(record.t, success, turnover, prox, mean_speed(record), record.horizon)
+
+
+def _summary(t: np.ndarray, success: np.ndarray, turnover: np.ndarray, prox: ProximityStats,
+             speed: float | None, horizon: float | None) -> dict:
+    T, n = t.shape[0], success.size
+    counts = {"success": int(np.sum(success < T)), "timeout": int(np.sum((success >= T) & (turnover >= T))),
+              "turnover": int(np.sum((success >= T) & (turnover < T)))}
+    counts = {k: counts[k] for k in OUTCOMES}
+    share = _progress_share(success, T)
     rr, ro = prox.min_robot_distance, prox.min_obstacle_distance
     return {
         "robots": n,
-        "frames": record.n_frames,
-        "duration_s": float(record.t[-1]) if record.n_frames else 0.0,
-        "horizon_s": record.horizon,
+        "frames": T,
+        "duration_s": float(t[-1]) if T else 0.0,
+        "horizon_s": horizon,
         "outcomes": counts,
         "success_rate": counts["success"] / n if n else None,
-        "time_to_50_s": time_to_fraction(record, 0.5),
-        "time_to_75_s": time_to_fraction(record, 0.75),
-        "time_to_100_s": time_to_fraction(record, 1.0),
+        "time_to_50_s": _time_to_fraction(t, share, 0.5),
+        "time_to_75_s": _time_to_fraction(t, share, 0.75),
+        "time_to_100_s": _time_to_fraction(t, share, 1.0),
         "robot_collisions": prox.robot_collisions,
         "obstacle_collisions": prox.obstacle_collisions,
         "min_robot_distance_m": _finite_or_none(np.nanmin(rr)) if np.isfinite(rr).any() else None,
         "min_obstacle_distance_m": _finite_or_none(np.nanmin(ro)) if np.isfinite(ro).any() else None,
         "frames_below_robot_safety": int(np.sum(rr < ROBOT_SAFETY_DISTANCE)),
         "frames_below_obstacle_safety": int(np.sum(ro < OBSTACLE_SAFETY_DISTANCE)),
-        "mean_speed_mps": mean_speed(record),
+        "mean_speed_mps": speed,
         "head_on_passes": prox.passes,
         "right_passes": prox.right_passes,
         "left_passes": prox.left_passes,
         "right_pass_share": prox.right_pass_share,
     }
+
+
+# ---------------------------------------------------------------------------------------------------- streaming
+class EpisodeMetrics:
+    """Every metric of :func:`summarize` gathered frame by frame during a rollout, without keeping the trajectories.
+
+    Events are decided causally (the frame a robot first tilts past :data:`TURNOVER_ANGLE` is its turnover unless it
+    succeeded earlier; the first frame it is in its goal without having tilted is its success), which is what
+    :func:`event_frames` finds afterwards, and the proximity metrics run the same :class:`ProximityScan`; so
+    :meth:`summary` equals ``summarize`` of the recorded episode (the mean speed up to summation order).
+    :meth:`state_dict` is small (no per-frame trajectories): an episode snapshot holds it instead of the frames.
+
+    Args:
+        robot_env, cylinders, boxes, robot_radius: as in :class:`EpisodeRecord`.
+        dt: seconds per frame (frame ``k`` is at ``(k + 1) dt``, as :func:`warpswarm.evaluate.record_episode`).
+        horizon: episode length [s] (informational).
+    """
+
+    def __init__(self, robot_env: np.ndarray, cylinders: list, boxes: list, dt: float,
+                 robot_radius: float = ROBOT_RADIUS, horizon: float | None = None):
+        self.scan = ProximityScan(robot_env, cylinders, boxes, robot_radius)
+        n = self.scan.n
+        self.dt, self.horizon = float(dt), horizon
+        self.success = np.full(n, -1, dtype=np.int64)  # -1: not (yet)
+        self.turnover = np.full(n, -1, dtype=np.int64)
+        self.speed_sum, self.speed_count = 0.0, 0
+
+    @property
+    def frames(self) -> int:
+        return self.scan.frames
+
+    def add(self, pos: np.ndarray, rpy: np.ndarray, vel: np.ndarray, in_goal: np.ndarray) -> None:
+        """One frame: ``pos`` [n, 2], ``rpy`` [n, 3], ``vel`` [n, 2], ``in_goal`` [n] bool (as in EpisodeRecord)."""
+        k = self.frames
+        rpy = np.asarray(rpy, dtype=np.float64)
+        vel = np.asarray(vel, dtype=np.float64)
+        tilted = (np.abs(rpy[:, 0]) > TURNOVER_ANGLE) | (np.abs(rpy[:, 1]) > TURNOVER_ANGLE)
+        undecided = (self.success < 0) & (self.turnover < 0)
+        self.turnover[undecided & tilted] = k
+        self.success[undecided & ~tilted & np.asarray(in_goal, dtype=bool)] = k
+        active = (self.success < 0) & (self.turnover < 0)
+        if active.any():
+            self.speed_sum += float(np.linalg.norm(vel[active], axis=-1).sum())
+            self.speed_count += int(active.sum())
+        self.scan.add(pos, vel, self.success < 0)
+
+    def event_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """(success_frame [n], turnover_frame [n]) as :func:`event_frames`, ``T`` = frames so far where never."""
+        T = self.frames
+        return np.where(self.success < 0, T, self.success), np.where(self.turnover < 0, T, self.turnover)
+
+    @property
+    def t(self) -> np.ndarray:
+        return (np.arange(self.frames) + 1) * self.dt
+
+    def proximity(self) -> ProximityStats:
+        return self.scan.stats()
+
+    def progress_curve(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.t, _progress_share(self.event_frames()[0], self.frames)
+
+    def summary(self, proximity_stats: ProximityStats | None = None) -> dict:
+        """The :func:`summarize` dict of the frames added so far."""
+        prox = proximity_stats if proximity_stats is not None else self.proximity()
+        speed = self.speed_sum / self.speed_count if self.speed_count else None
+        return _summary(self.t, *self.event_frames(), prox, speed, self.horizon)
+
+    def state_dict(self) -> dict:
+        return {"scan": self.scan.state_dict(), "success": self.success.copy(), "turnover": self.turnover.copy(),
+                "speed": np.array([self.speed_sum]), "speed_count": self.speed_count}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.scan.load_state_dict(state["scan"])
+        self.success[:] = state["success"]
+        self.turnover[:] = state["turnover"]
+        self.speed_sum, self.speed_count = float(np.asarray(state["speed"])[0]), int(state["speed_count"])
