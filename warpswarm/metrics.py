@@ -3,7 +3,8 @@
 
 An :class:`EpisodeRecord` holds what an evaluation rollout saw at every recorded frame; every metric is a function of
 it, so the metrics are testable on scripted trajectories. :class:`EpisodeMetrics` gathers the same metrics frame by
-frame during a rollout (the evaluation does that, so a long episode's snapshot need not carry its trajectories). Definitions (all in the environment frame, xy plane):
+frame during a rollout (the evaluation does that, so a long episode's snapshot need not carry its trajectories).
+Definitions (all in the environment frame, xy plane):
 
 - **Success / turnover / timeout** (paper Fig. 3): a robot succeeds at the first frame it is inside its goal region;
   it turns over at the first frame its roll or pitch exceeds :data:`TURNOVER_ANGLE` *before* it succeeded; it times
