@@ -220,8 +220,11 @@ def run_episode(world, driver, frames: int, *, progress: bool = True, stop_when_
             for m, state in zip(metrics, saved["metrics"], strict=True):
                 m.load_state_dict(state)
         else:  # written by record_episode: feed its frames
+            from tqdm import tqdm
+
             f = {name: saved["frames"][name].numpy() for name in ("pos", "rpy", "vel", "in_goal")}
-            for k in range(first):
+            for k in tqdm(range(first), desc="metrics of the snapshot's frames", unit="frame", disable=not progress,
+                          leave=False):
                 feed(f["pos"][k].astype(np.float64), f["rpy"][k].astype(np.float64), f["vel"][k].astype(np.float64),
                      f["in_goal"][k])
         del saved
