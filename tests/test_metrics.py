@@ -225,15 +225,10 @@ def _roundtrip(state):
 
     import torch
 
+    from warpswarm.evaluate import _to_tensors
+
     buf = io.BytesIO()
-    torch.save(_tensors(state), buf)
+    torch.save(_to_tensors(state), buf)
     buf.seek(0)
     return buf
 
-
-def _tensors(x):
-    import torch
-
-    if isinstance(x, dict):
-        return {k: _tensors(v) for k, v in x.items()}
-    return torch.from_numpy(x) if isinstance(x, np.ndarray) else x

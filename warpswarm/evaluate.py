@@ -225,14 +225,13 @@ def run_episode(world, driver, frames: int, *, progress: bool = True, stop_when_
             f = {name: saved["frames"][name].numpy() for name in ("pos", "rpy", "vel", "in_goal")}
             for k in tqdm(range(first), desc="metrics of the snapshot's frames", unit="frame", disable=not progress,
                           leave=False):
-                feed(f["pos"][k].astype(np.float64), f["rpy"][k].astype(np.float64), f["vel"][k].astype(np.float64),
-                     f["in_goal"][k])
+                feed(f["pos"][k], f["rpy"][k], f["vel"][k], f["in_goal"][k])
         del saved
 
     def on_frame(k: int) -> np.ndarray:
-        pos, rpy, vel, in_goal = _frame_of(world)
-        feed(np.asarray(pos, np.float64), np.asarray(rpy, np.float64), np.asarray(vel, np.float64), in_goal)
-        return in_goal | world.turned_over()
+        frame = _frame_of(world)
+        feed(*frame)  # EpisodeMetrics.add takes the float32 values to float64, as the recorded arrays hold them
+        return frame[3] | world.turned_over()
 
     _episode_loop(world, driver, frames, on_frame, progress=progress, stop_when_done=stop_when_done,
                   snapshots=snapshots, done=done, first=first,

@@ -195,8 +195,12 @@ def outcomes(record: EpisodeRecord) -> np.ndarray:
 
 def outcome_counts(record: EpisodeRecord) -> dict[str, int]:
     """Number of robots per outcome."""
-    out = outcomes(record)
-    return {k: int(np.sum(out == k)) for k in OUTCOMES}
+    return _outcome_counts(*event_frames(record), record.n_frames)
+
+
+def _outcome_counts(success: np.ndarray, turnover: np.ndarray, T: int) -> dict[str, int]:
+    won, over = success < T, (success >= T) & (turnover < T)
+    return {"success": int(won.sum()), "timeout": int((~won & ~over).sum()), "turnover": int(over.sum())}
 
 
 def progress_curve(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
@@ -418,9 +422,7 @@ def summarize(record: EpisodeRecord, proximity_stats: ProximityStats | None = No
 def _summary(t: np.ndarray, success: np.ndarray, turnover: np.ndarray, prox: ProximityStats,
              speed: float | None, horizon: float | None) -> dict:
     T, n = t.shape[0], success.size
-    counts = {"success": int(np.sum(success < T)), "timeout": int(np.sum((success >= T) & (turnover >= T))),
-              "turnover": int(np.sum((success >= T) & (turnover < T)))}
-    counts = {k: counts[k] for k in OUTCOMES}
+    counts = _outcome_counts(success, turnover, T)
     share = _progress_share(success, T)
     rr, ro = prox.min_robot_distance, prox.min_obstacle_distance
     return {
