@@ -8,10 +8,13 @@
 # 16 MiB part is too big for one call and 10 parts of the ~174 MB bundle are not enough, so this runs a copy of it
 # that takes the part size in KiB and two-digit part names (part00, part01, ...: stage.sh's `cat part*` keeps the
 # order). The part size leaves 300 kB for what the tree grows by before the next pack (pack again after a bigger commit).
+# With results/ hidden (bash benchmarks/device_slim.sh hide) the tree is ~7 MB and the bundle goes in 3 parts; stage
+# them with results/ still hidden, then restore it.
 set -euo pipefail
 root=$(git rev-parse --show-toplevel)
 cd "$root"
-tree=$(git ls-files -z | xargs -0 stat -c %s | awk '{ s += $1 } END { print s }')
+# the tracked files present now (benchmarks/device_slim.sh hide moves most of results/ aside while staging)
+tree=$(git ls-files -z | xargs -0 stat -c %s 2>/dev/null | awk '{ s += $1 } END { print s }' || true)
 # the size check refused 66.8 MB of files (less than 64 MiB = 67.1 MB) in session 12: take the limit as 64,000,000 bytes
 limit=$((64 * 1000 * 1000))
 part_k=$(( (limit - tree - 300000) / 1024 ))
