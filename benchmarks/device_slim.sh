@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Moves the committed results (checkpoints, plots, metrics: ~53 of the tree's ~57 MB) out of the working tree while
-# the GPU machine's packages are staged, so each `run` carries a part of ~55 MB instead of ~6 MB: 3 calls to stage
+# the GPU machine's packages are staged, so each `run` carries a part of ~55 MB instead of ~6 MB: 4 calls to stage
 # instead of ~29. Nothing on the GPU machine reads results/. results/maze/ stays (an experiment may be writing there).
 #
 #   bash benchmarks/device_slim.sh hide      # before `pack_device.sh` and before staging the parts

@@ -8,8 +8,9 @@
 # 16 MiB part is too big for one call and 10 parts of the ~174 MB bundle are not enough, so this runs a copy of it
 # that takes the part size in KiB and two-digit part names (part00, part01, ...: stage.sh's `cat part*` keeps the
 # order). The part size leaves 300 kB for what the tree grows by before the next pack (pack again after a bigger commit).
-# With results/ hidden (bash benchmarks/device_slim.sh hide) the tree is ~7 MB and the bundle goes in 3 parts; stage
-# them with results/ still hidden, then restore it.
+# With results/ hidden (bash benchmarks/device_slim.sh hide) the tree is ~7 MB and the bundle goes in 4 parts (3 x 55 MB
+# and ~3 MB, 2026-12-21); stage the big parts with results/ still hidden, then restore it (the last small part fits
+# beside the whole tree).
 set -euo pipefail
 root=$(git rev-parse --show-toplevel)
 cd "$root"
