@@ -6,6 +6,8 @@
 #
 #   bash benchmarks/gpu_train.sh loco [SECONDS] [ARGS]  # train/loco.py on cuda:0, --resume when a run exists
 #                                                      (pass --checkpoint-every 50 so a cut call loses little)
+#                                                      (--distilled CKPT: start from a distillation made here on
+#                                                      the CPU; not read again when a later call resumes)
 #   bash benchmarks/gpu_train.sh loco-eval [SECONDS] # train/loco.py --eval on the latest checkpoint of $RUN (96 robots, 20 s)
 #   bash benchmarks/gpu_train.sh nav [SECONDS] [ARGS]  # train/nav.py on cuda:0 with the committed locomotion policy
 #   RUN=NAME bash benchmarks/gpu_train.sh nav ...     # another run folder than runs/nav_go2 / runs/loco_go2

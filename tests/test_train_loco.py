@@ -277,3 +277,40 @@ def test_evaluation_cli_runs_only_the_asked_commands(tmp_path):
     saved = json.loads((out / "loco_eval.json").read_text())
     assert list(saved["results"]) == ["forward_1"]
     assert saved["checkpoint"] == "warpswarm/assets/policies/loco_go2.pt"
+
+
+def test_distilled_flag_skips_the_distillation_and_starts_from_the_given_policy(tmp_path):
+    """--distilled CKPT: a new run whose gradient stage starts from CKPT (a distillation made elsewhere, e.g. on the
+    CPU before a GPU run) without distilling again; the policy is copied into the run as distilled.pt."""
+    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.loco_train import main
+
+    committed = load_loco_policy("default").state_dict()
+    src = tmp_path / "elsewhere.pt"
+    torch.save({"model": committed}, src)
+    args = ["--test", "--runs-root", str(tmp_path), "--distilled", str(src)]
+    assert main(args) == 0
+    run = tmp_path / "loco-test"
+    assert not (run / "distill.jsonl").exists()  # no distillation ran
+    copied = torch.load(run / "distilled.pt", weights_only=True)["model"]
+    trained = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["models"]["loco"]
+    for k, v in committed.items():
+        assert torch.equal(copied[k], v), k
+        assert (trained[k] - v).abs().max() < 0.01, k  # three small AdamW steps from it, not a fresh network
+    # a resumable script passes the same flags again with --resume: the run continues, the file is not read
+    src.unlink()
+    (run / "checkpoints" / "latest.pt").write_bytes((run / "checkpoints" / "step_0000002.pt").read_bytes())
+    assert main(args + ["--resume"]) == 0
+    assert torch.load(run / "checkpoints" / "latest.pt", weights_only=True)["step"] == 3
+
+
+def test_distilled_flag_with_a_bad_file_exits_2_and_writes_nothing(tmp_path, capsys):
+    from warpswarm.loco_train import main
+
+    bad = tmp_path / "not_a_policy.pt"
+    bad.write_bytes(b"not a checkpoint")
+    for ckpt in (tmp_path / "missing.pt", bad):
+        assert main(["--test", "--runs-root", str(tmp_path / "runs"), "--distilled", str(ckpt)]) == 2
+        assert "error: cannot use --distilled" in capsys.readouterr().err
+    assert main(["--test", "--runs-root", str(tmp_path / "runs"), "--distilled", str(bad), "--init", "none"]) == 2
+    assert not (tmp_path / "runs").exists()

@@ -11,6 +11,7 @@ individually.
 from __future__ import annotations
 
 import math
+import pickle
 import time
 from dataclasses import dataclass
 
@@ -482,6 +483,11 @@ def main(argv=None) -> int:
     add_run_args(parser)
     parser.add_argument("--test", action="store_true",
                         help="CI smoke run: 4 robots, 3 optimisation steps, into <runs-root>/<run-name>-test")
+    parser.add_argument("--distilled", metavar="CKPT", default=None,
+                        help="skip the distillation: start the gradient stage from this locomotion policy (another "
+                             "run's distilled.pt, e.g. one distilled on the CPU before a GPU run), copied into the "
+                             "run folder as distilled.pt (not read with --resume); the distill_* settings in config.json then describe that "
+                             "run's distillation only if they match it")
     parser.add_argument("--eval", metavar="CKPT", default=None,
                         help="evaluate a checkpoint instead of training (see warpswarm.loco_eval)")
     parser.add_argument("--eval-out", default="results/loco", help="folder for the evaluation JSON and plot")
@@ -507,6 +513,22 @@ def main(argv=None) -> int:
     if args.test:
         cfg = dataclasses.replace(cfg, robots_per_env=4, opt_steps=3, checkpoint_every=2,
                                   run_name=cfg.run_name + "-test")
+    distilled_from = None
+    if args.distilled and args.resume:  # the run holds its copy already (a resumable script passes both)
+        print(f"warpswarm: --resume continues the run; --distilled {args.distilled} is not read", file=sys.stderr)
+    elif args.distilled:
+        from warpswarm.checkpoints import load_loco_policy
+        from warpswarm.runs import RunError
+
+        if cfg.init != "heuristic":
+            print("error: --distilled replaces the distillation of init 'heuristic'; it cannot be combined with "
+                  "--init none", file=sys.stderr)
+            return 2
+        try:  # read before the run folder exists: a bad file leaves nothing behind
+            distilled_from = load_loco_policy(args.distilled).state_dict()
+        except (RunError, RuntimeError, ValueError, pickle.UnpicklingError) as e:  # missing, not a policy, corrupt
+            print(f"error: cannot use --distilled {args.distilled}: {e}", file=sys.stderr)
+            return 2
     device = resolve_device(cfg.sim.device)
     if device == "cpu":
         torch.set_num_threads(1)  # 2-core machines: one torch thread leaves the other core to MuJoCo
@@ -528,6 +550,13 @@ def main(argv=None) -> int:
         ckpt = run.load_latest(**trainer.state_objects())
         start = ckpt.step
         load_trainer_extra_state(trainer, ckpt.extra)
+    elif distilled_from is not None:
+        from warpswarm.runs import torch_save_atomic
+
+        trainer.policy.load_state_dict(distilled_from)
+        trainer.set_anchor()
+        torch_save_atomic({"model": distilled_from}, run.path / "distilled.pt")
+        print(f"warpswarm: no distillation, the gradient stage starts from {args.distilled}", file=sys.stderr)
     elif cfg.init == "heuristic":
         initialise_from_controller(trainer, run, iters=2 if args.test else cfg.distill_iters)
     with run.metrics(start_step=start) as log:
