@@ -486,8 +486,8 @@ def main(argv=None) -> int:
     parser.add_argument("--distilled", metavar="CKPT", default=None,
                         help="skip the distillation: start the gradient stage from this locomotion policy (another "
                              "run's distilled.pt, e.g. one distilled on the CPU before a GPU run), copied into the "
-                             "run folder as distilled.pt (not read with --resume); the distill_* settings in config.json then describe that "
-                             "run's distillation only if they match it")
+                             "run folder as distilled.pt; not read with --resume. config.json's distill_* settings "
+                             "are not checked against it")
     parser.add_argument("--eval", metavar="CKPT", default=None,
                         help="evaluate a checkpoint instead of training (see warpswarm.loco_eval)")
     parser.add_argument("--eval-out", default="results/loco", help="folder for the evaluation JSON and plot")
