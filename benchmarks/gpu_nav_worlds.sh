@@ -4,7 +4,8 @@
 # Resumable: each setting's JSON and log land in /tmp/nav_worlds (kept on a warm machine), packed again after each
 # setting into $OUT/nav_worlds.tgz ($OUT brings back 8 files at most), and a later call skips the settings measured.
 #
-#   bash benchmarks/gpu_nav_worlds.sh [SETTING ...]   # SETTING = ENVSxROBOTS, default 4x96 16x24 8x48 32x12; plus cpu
+#   bash benchmarks/gpu_nav_worlds.sh [SETTING ...]   # SETTING = ENVSxROBOTS[sSUBSTEPS], default 4x96 16x24 8x48 32x12
+#                                                     # (4 substeps unless told: 4x96s2 is 4 x 96 at 2); plus cpu
 set -u
 . "$(dirname "$0")/gpu_env.sh"
 mkdir -p /tmp/nav_worlds
@@ -15,7 +16,9 @@ for s in $settings cpu; do
   if [ "$s" = cpu ]; then
     args="--device cpu --envs 1 --n 96 --updates 2 --warmup 1"
   else
-    args="--device cuda:0 --envs ${s%x*} --n ${s#*x} --constraint-solver cg --iterations 10 --ls-iterations 5 --updates 4 --warmup 1"
+    split=${s%s*}; sub=4; [ "$split" != "$s" ] && sub=${s##*s}
+    args="--device cuda:0 --envs ${split%x*} --n ${split#*x} --substeps $sub --constraint-solver cg --iterations 10"
+    args="$args --ls-iterations 5 --updates 4 --warmup 1"
   fi
   start=$(date +%s)
   python3 benchmarks/profile_nav_update.py $args --json "/tmp/nav_worlds/$name.json" > "/tmp/nav_worlds/$name.log" 2>&1

@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--constraint-solver", default="auto", choices=("auto", "cg", "newton"))
     parser.add_argument("--iterations", type=int, default=None, help="MuJoCo solver iteration cap")
     parser.add_argument("--ls-iterations", type=int, default=None, help="MuJoCo line-search iteration cap")
+    parser.add_argument("--substeps", type=int, default=None, help="physics substeps per 60 Hz frame (default 4)")
     parser.add_argument("--robot-bvh", default="default", choices=("default", "rebuild", "refit"),
                         help="depth sensor's robot BVH per frame (default: rebuild on the CPU, refit on CUDA)")
     args = parse_common_args(parser, argv, envs_help="environments (one shared world each)", updates=10, warmup=2)
@@ -88,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         sim["iterations"] = args.iterations
     if args.ls_iterations is not None:
         sim["ls_iterations"] = args.ls_iterations
+    if args.substeps is not None:
+        sim["substeps"] = args.substeps
     from warpswarm.scenes import SceneError
     from warpswarm.world import WorldError
 

@@ -202,8 +202,10 @@ def test_evaluation_writes_json_whose_rmse_splits_into_bias_and_fluctuation(tmp_
     from warpswarm.loco_eval import evaluate_checkpoint
 
     out = tmp_path / "eval"
-    report = evaluate_checkpoint(None, str(out), robots=2, seconds=3.0, speeds=(1.0,), conditions=("forward",))
+    report = evaluate_checkpoint(None, str(out), robots=2, seconds=3.0, speeds=(1.0,), conditions=("forward",),
+                                 substeps=2)
     saved = json.loads((out / "loco_eval.json").read_text())
+    assert saved["substeps"] == 2  # the physics rate it was measured at (train/loco.py --eval --sim.substeps)
     assert (out / "loco_tracking.png").stat().st_size > 5_000
     r = saved["results"]["forward_1"]
     assert r == report["results"]["forward_1"]
@@ -218,9 +220,19 @@ def test_evaluation_writes_json_whose_rmse_splits_into_bias_and_fluctuation(tmp_
                                                                + r["tracking_sway_mps"] ** 2, rel=1e-6)
 
 
-def test_evaluation_starts_each_robot_at_its_own_gait_phase():
+def test_evaluation_starts_each_robot_at_its_own_gait_phase(monkeypatch):
+    import warpswarm.world
     from warpswarm.loco_eval import evaluate_policy
     from warpswarm.policies import STANCE_JOINT_POS
+
+    built = []
+
+    class RecordingWorld(warpswarm.world.SwarmWorld):  # the evaluation's world, with the physics rate it was given
+        def __init__(self, *args, **kwargs):
+            built.append(kwargs.get("substeps"))
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(warpswarm.world, "SwarmWorld", RecordingWorld)
 
     class Standing:  # holds the stance pose and records the gait phases it is shown
         phases = []
@@ -230,7 +242,8 @@ def test_evaluation_starts_each_robot_at_its_own_gait_phase():
             return torch.tensor(STANCE_JOINT_POS).expand(gait.n_robots, 12).contiguous()
 
     stub = Standing()
-    evaluate_policy(stub, robots=3, seconds=2.1, speeds=(1.0,), conditions=("forward",))
+    evaluate_policy(stub, robots=3, seconds=2.1, speeds=(1.0,), conditions=("forward",), substeps=3)
+    assert built == [3]
     first = stub.phases[0]
     # distinct starting phases, so the robots are distinct samples rather than one trajectory replayed
     assert len(set(first.tolist())) == 3

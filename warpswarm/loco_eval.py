@@ -51,13 +51,14 @@ def robot_spread(v: np.ndarray, ok: np.ndarray, v_mean: np.ndarray) -> float:
 
 
 def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: str = "cpu",
-                    speeds=SPEEDS, conditions=tuple(CONDITIONS), seed: int = 0) -> dict:
+                    speeds=SPEEDS, conditions=tuple(CONDITIONS), seed: int = 0, substeps: int = 4) -> dict:
     """Run every (condition, speed) on a fresh flat-ground swarm; returns the metrics dict (see module doc), its
     per-condition velocity traces and fall events ``[(time [s], robots that fell then)]`` (a robot reset after a fall
     can fall again, so the events may outnumber the falls counted).
 
     ``policy`` is a :class:`warpswarm.policies.LocoPolicy` or any object with ``act(gait, robot, cmd_vel_yaw,
-    cmd_yaw_rate, heading) -> [n, 12] joint targets`` (:class:`warpswarm.trot.TrotController`).
+    cmd_yaw_rate, heading) -> [n, 12] joint targets`` (:class:`warpswarm.trot.TrotController`). ``substeps``: physics
+    steps per 60 Hz frame (the trainers' ``--sim.substeps``; 4 unless told).
     """
     if seconds <= SETTLE:
         raise ValueError(f"the evaluation must last longer than the {SETTLE:g} s settling time (got {seconds:g} s)")
@@ -74,7 +75,8 @@ def evaluate_policy(policy, *, robots: int = 96, seconds: float = 20.0, device: 
     for name in conditions:
         for speed in speeds:
             vx, vy, wz = CONDITIONS[name](speed)
-            world = SwarmWorld(None, robots_per_env=robots, device=device, grid_spacing=3.0, seed=seed)
+            world = SwarmWorld(None, robots_per_env=robots, device=device, grid_spacing=3.0, seed=seed,
+                               substeps=substeps)
             r = robot_tensors(world)
             gen = torch.Generator(device="cpu")
             gen.manual_seed(seed)
@@ -183,7 +185,8 @@ def plot_tracking(metrics: dict, path: str | Path) -> None:
 
 
 def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots: int = 96,
-                        seconds: float = 20.0, speeds=SPEEDS, conditions=tuple(CONDITIONS)) -> dict:
+                        seconds: float = 20.0, speeds=SPEEDS, conditions=tuple(CONDITIONS),
+                        substeps: int = 4) -> dict:
     """Evaluate a locomotion checkpoint; writes ``loco_eval.json`` and ``loco_tracking.png`` into ``out_dir``."""
     import os
 
@@ -197,7 +200,7 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     if device == "cpu":
         torch.set_num_threads(1)
     metrics = evaluate_policy(policy, robots=robots, seconds=seconds, device=device, speeds=speeds,
-                              conditions=conditions)
+                              conditions=conditions, substeps=substeps)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # a condition where every robot fell has no tracking samples: null in the JSON, not NaN (a copy: the printout
@@ -211,7 +214,7 @@ def evaluate_checkpoint(ckpt: str, out_dir: str, *, device: str = "cpu", robots:
     if path == DEFAULT_LOCO_CHECKPOINT:  # say which file "default" was: warpswarm/assets/policies/loco_go2.pt
         path = path.relative_to(DEFAULT_LOCO_CHECKPOINT.parents[3])
     report = {"checkpoint": str(path), "card": device_name(device), "date": time.strftime("%Y-%m-%d"),
-              "seconds": seconds, "results": results}
+              "seconds": seconds, "substeps": substeps, "results": results}
     tmp = out / "loco_eval.json.tmp"
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, out / "loco_eval.json")

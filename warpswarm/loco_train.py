@@ -505,7 +505,8 @@ def main(argv=None) -> int:
         try:
             evaluate_checkpoint(args.eval, args.eval_out, device=resolve_device(cfg.sim.device),
                                 robots=cfg.robots_per_env, seconds=args.eval_seconds,
-                                speeds=tuple(args.eval_speeds), conditions=tuple(args.eval_conditions))
+                                speeds=tuple(args.eval_speeds), conditions=tuple(args.eval_conditions),
+                                substeps=cfg.sim.substeps)
         except (CheckpointNotFoundError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
