@@ -258,8 +258,10 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
              loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
              seed: int = 0, progress: bool = True, max_speed: float | None = None,
              supersample: int | None = None, ppo: str | None = None, snapshot: str | Path | None = None,
-             snapshot_every_s: float = 300.0) -> dict:
+             snapshot_every_s: float = 300.0, substeps: int = 4) -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
+
+    ``substeps``: physics steps per 60 Hz frame (the trainers' ``--sim.substeps``).
 
     ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
     With ``snapshot`` the running episode is saved there every ``snapshot_every_s`` s and continued from it when the
@@ -302,7 +304,7 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     if not horizon > 0:
         raise EvalError(f"the horizon must be > 0 s, got {horizon}")
     try:
-        world = SwarmWorld(scene, n_envs=seeds, robots_per_env=n, device=device, seed=seed)
+        world = SwarmWorld(scene, n_envs=seeds, robots_per_env=n, device=device, seed=seed, substeps=substeps)
     except WorldError as e:
         raise EvalError(str(e)) from e
     method = f"policy:{policy}" if policy else f"ppo:{ppo}" if ppo else f"controller:{controller or 'straight'}"
@@ -329,6 +331,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
     # what the episode is: the head of the result's config and of a snapshot's key
     episode = {"scene": scene.name, "robots": n, "method": method, "loco": loco, "seeds": seeds, "seed": seed,
                "max_speed": max_speed, "horizon_s": horizon}
+    if substeps != 4:  # named only when not the default, so that snapshots and results from before still match
+        episode["substeps"] = substeps
     snaps = None
     if snapshot is not None:
         from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, DEFAULT_NAV_CHECKPOINT, resolve_checkpoint
@@ -431,6 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot", required=True, help="PNG output")
     parser.add_argument("--device", default=None, help="Warp device (default: the GPU when there is one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--substeps", type=int, default=4, help="physics substeps per 60 Hz frame")
     parser.add_argument("--snapshot", default=None,
                         help="save the running episode to this file and continue from it when it exists "
                              "(removed once the JSON is written)")
@@ -455,7 +460,7 @@ def main(argv: list[str] | None = None) -> int:
         result = evaluate(args.scene, n, policy=policy, controller=args.controller, loco=args.loco,
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
                           progress=not args.no_progress, supersample=args.camera_supersample, ppo=args.ppo,
-                          snapshot=args.snapshot, snapshot_every_s=args.snapshot_every)
+                          snapshot=args.snapshot, snapshot_every_s=args.snapshot_every, substeps=args.substeps)
     except EvalError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
