@@ -47,7 +47,8 @@ def _wrap(obj, name: str, acc: dict, counts: dict, sync) -> None:
     setattr(obj, name, timed)
 
 
-def profile(robots: int, envs: int, device: str, updates: int, warmup: int, constraint_solver: str = "auto") -> dict:
+def profile(robots: int, envs: int, device: str, updates: int, warmup: int, constraint_solver: str = "auto",
+            substeps: int = 4) -> dict:
     """Run ``warmup`` untimed and ``updates`` timed locomotion updates; returns seconds per update by section."""
     from warpswarm.bench import device_name
     from warpswarm.config import LocoTrainConfig, SimConfig
@@ -58,7 +59,7 @@ def profile(robots: int, envs: int, device: str, updates: int, warmup: int, cons
 
         torch.set_num_threads(1)  # as train/loco.py on the CPU
     cfg = LocoTrainConfig(envs=envs, robots_per_env=robots, opt_steps=warmup + updates,
-                          sim=SimConfig(device=device, constraint_solver=constraint_solver))
+                          sim=SimConfig(device=device, constraint_solver=constraint_solver, substeps=substeps))
     trainer = LocoTrainer(cfg, device)
     for _ in range(warmup):
         trainer.train_step()
@@ -80,16 +81,17 @@ def profile(robots: int, envs: int, device: str, updates: int, warmup: int, cons
         "end of window (resets, commands)": per["end_window"],
     }
     return {"device": device_name(device), "robots": envs * robots, "envs": envs, "updates": updates,
-            "warmup": warmup, "s_per_update": per["train_step"], "sections_s_per_update": sections,
+            "warmup": warmup, "substeps": substeps, "s_per_update": per["train_step"], "sections_s_per_update": sections,
             "sim_steps_per_update": counts["sim_step"] / updates}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/profile_loco_update.py", description=__doc__.splitlines()[0])
     parser.add_argument("--constraint-solver", default="auto")
+    parser.add_argument("--substeps", type=int, default=4, help="physics substeps per 60 Hz frame")
     args = parse_common_args(parser, argv, envs_help="environments (on the GPU: one MuJoCo-Warp world each)",
                              updates=20, warmup=3)
-    r = profile(args.n, args.envs, args.device, args.updates, args.warmup, args.constraint_solver)
+    r = profile(args.n, args.envs, args.device, args.updates, args.warmup, args.constraint_solver, args.substeps)
     report(r, f"{r['device']}, {r['robots']} robots ({r['envs']} env), {r['updates']} updates: "
               f"{r['s_per_update'] * 1e3:.1f} ms per update", args.json)
     return 0
