@@ -81,8 +81,8 @@ def profile(robots: int, envs: int, device: str, updates: int, warmup: int, cons
         "end of window (resets, commands)": per["end_window"],
     }
     return {"device": device_name(device), "robots": envs * robots, "envs": envs, "updates": updates,
-            "warmup": warmup, "substeps": substeps, "s_per_update": per["train_step"], "sections_s_per_update": sections,
-            "sim_steps_per_update": counts["sim_step"] / updates}
+            "warmup": warmup, "substeps": substeps, "s_per_update": per["train_step"],
+            "sections_s_per_update": sections, "sim_steps_per_update": counts["sim_step"] / updates}
 
 
 def main(argv: list[str] | None = None) -> int:
