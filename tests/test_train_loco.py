@@ -99,6 +99,17 @@ def test_full_speed_share_commands_the_maximum_speed(trainer):
         LocoTrainConfig(distill_full_speed_share=-0.1)
 
 
+def test_grid_spacing_sets_the_start_spots():
+    from warpswarm.loco_train import LocoTrainer
+
+    t = LocoTrainer(LocoTrainConfig(robots_per_env=4, opt_steps=1, grid_spacing=1.25), "cpu")
+    xy = t.world.spawn_xy
+    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1)[~np.eye(4, dtype=bool)]
+    np.testing.assert_allclose(gaps.min(), 1.25, atol=1e-9)
+    with pytest.raises(ValueError, match="grid_spacing"):
+        LocoTrainConfig(grid_spacing=0.5)
+
+
 def test_reset_restarts_the_gait_at_phase_zero_or_at_a_random_phase(trainer):
     import dataclasses
 
@@ -190,6 +201,13 @@ def test_train_loco_script_runs_as_subprocess(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "loco-test" / "checkpoints" / "latest.pt").is_file()
     assert (tmp_path / "loco-test" / "config.json").is_file()
+
+
+def test_setting_out_of_range_is_a_usage_error(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "loco.py"), "--grid-spacing", "0.5", "--test",
+                          "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "error: grid_spacing" in out.stderr and "Traceback" not in out.stderr
+    assert not any(tmp_path.iterdir())
 
 
 def test_missing_checkpoint_fails_clearly(tmp_path):

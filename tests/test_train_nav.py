@@ -56,6 +56,13 @@ def test_too_many_robots_fails_clearly(tmp_path):
     assert not (tmp_path / "nav").exists()
 
 
+def test_setting_out_of_range_is_a_usage_error(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--lr-min", "1", "--test",
+                          "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "error: lr_min" in out.stderr and "Traceback" not in out.stderr
+    assert not any(tmp_path.iterdir())
+
+
 def test_missing_init_checkpoint_fails_clearly(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "position_exchange", "--n", "2",
                           "--test", "--init-checkpoint", str(tmp_path / "nope.pt"), "--runs-root", str(tmp_path)],

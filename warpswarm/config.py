@@ -243,6 +243,11 @@ class LocoTrainConfig:
     """Independent environments (worlds) [-]."""
     robots_per_env: int = 96
     """Robots per environment [-]."""
+    grid_spacing: float = 3.0
+    """Distance between neighbouring robots' start spots on the flat ground [m]. At 3 m the robots rarely meet; a
+    smaller spacing (down to 1 m) puts them among each other, as in a swarm (README, session 25: the policies of the
+    1 m/s recipe turn over among other robots). A fallen robot respawns at its spot, or at a free one 0.8 m clear of
+    the others."""
     opt_steps: int = 5000
     """Optimisation steps [-]."""
     sim_steps_per_opt_step: int = 20
@@ -348,6 +353,9 @@ class LocoTrainConfig:
                 raise ValueError(f"{name} must be >= 0 or None, got {value}")
         if self.distill_updates_per_iter < 1:
             raise ValueError(f"distill_updates_per_iter must be >= 1, got {self.distill_updates_per_iter}")
+        if not self.grid_spacing >= 1.0:
+            raise ValueError(f"grid_spacing must be >= 1 m (robots start in each other below that), got "
+                             f"{self.grid_spacing}")
 
     @property
     def robots(self) -> int:

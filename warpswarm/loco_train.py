@@ -134,7 +134,7 @@ class LocoTrainer:
 
         self.cfg = cfg
         self.world = SwarmWorld(None, n_envs=cfg.envs, robots_per_env=cfg.robots_per_env, device=device,
-                                grid_spacing=3.0, seed=cfg.seed, **cfg.sim.world_kwargs())
+                                grid_spacing=cfg.grid_spacing, seed=cfg.seed, **cfg.sim.world_kwargs())
         self.device = torch.device(wp.device_to_torch(self.world.device))
         n = self.world.n_robots
         self.n = n
@@ -497,7 +497,10 @@ def main(argv=None) -> int:
     parser.add_argument("--eval-conditions", nargs="+", default=["forward", "sideways", "turning"],
                         choices=["forward", "sideways", "turning"], help="commands of the evaluation")
     args = parser.parse_args(argv)
-    cfg = config_from_namespace(LocoTrainConfig, args)
+    try:  # a setting out of range (LocoTrainConfig.__post_init__) is a usage error, not a traceback
+        cfg = config_from_namespace(LocoTrainConfig, args)
+    except ValueError as e:
+        parser.error(str(e))
     if args.eval:
         from warpswarm.loco_eval import evaluate_checkpoint
         from warpswarm.runs import CheckpointNotFoundError

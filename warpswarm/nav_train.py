@@ -331,12 +331,15 @@ def main(argv=None) -> int:
     parser.add_argument("--test", action="store_true",
                         help="smoke run for CI: 1 environment of --n robots, 2 optimisation steps of 8 sim steps")
     args = parser.parse_args(argv)
-    cfg = config_from_namespace(NavTrainConfig, args)
-    if args.n is not None:
-        cfg = dataclasses.replace(cfg, robots_per_env=args.n)
-    if args.test:
-        cfg = dataclasses.replace(cfg, envs=1, opt_steps=2,
-                                  sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
+    try:  # a setting out of range (NavTrainConfig.__post_init__) is a usage error, not a traceback
+        cfg = config_from_namespace(NavTrainConfig, args)
+        if args.n is not None:
+            cfg = dataclasses.replace(cfg, robots_per_env=args.n)
+        if args.test:
+            cfg = dataclasses.replace(cfg, envs=1, opt_steps=2,
+                                      sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
+    except ValueError as e:
+        parser.error(str(e))
     dist_ctx = init_distributed(cfg.sim.device)
     rank, world_size = dist_ctx["rank"], dist_ctx["world_size"]
     device = dist_ctx["device"]
