@@ -115,7 +115,7 @@ def parse_common_args(parser: argparse.ArgumentParser, argv, *, envs_help: str, 
 def report(r: dict, header: str, json_path: str | None) -> None:
     """Print ``header`` and one line per section (ms and share of the update); write ``r`` to ``json_path``."""
     print(header)
-    for name, s in r["sections_s_per_update"].items():
+    for name, s in r.get("sections_s_per_update", {}).items():
         print(f"  {s * 1e3:8.1f} ms  {100 * s / r['s_per_update']:5.1f} %  {name}")
     if json_path:
         Path(json_path).write_text(json.dumps(r, indent=1))

@@ -131,3 +131,12 @@ def reset_robots(
     for j in range(coords_per_robot - FREE_COORDS):
         joint_q[c + FREE_COORDS + j] = stance[j]
         joint_target_q[c + FREE_COORDS + j] = stance[j]
+
+
+@wp.kernel
+def track_peak(count: wp.array[int], peak: wp.array[int]):
+    """``peak[i] = max(peak[i], count[i])``: the running maximum of a per-world counter (e.g. MuJoCo-Warp's
+    ``nefc``, the constraint rows of the latest step). Launch dim=len(count)."""
+    i = wp.tid()
+    if count[i] > peak[i]:
+        peak[i] = count[i]

@@ -364,6 +364,10 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
               "sim_frames_per_s": round(metrics[0].frames / wall, 1) if wall > 0 else None}
     if snaps is not None and snaps.resumed_frame:
         config["resumed_at_frame"] = snaps.resumed_frame  # wall_s counts every process of the episode
+    load = world.constraint_load(reset=False)
+    if load is not None:  # MuJoCo-Warp: how full its constraint buffers got (this process's share of the episode)
+        config["constraint_rows_peak_share"] = round(float(load["nefc_peak"].max() / load["njmax"]), 4)
+        config["overflow_worlds"] = int(load["overflow"].sum())
     return {"config": config, "per_seed": per_seed, "aggregate": _aggregate(per_seed), "traces": traces}
 
 

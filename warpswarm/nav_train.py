@@ -218,8 +218,12 @@ class NavTrainer:
             self.draw_robot_parameters(ids)
             self.v_lag[ids] = 0.0
             self.cmd_history[:, ids] = 0.0
+        load = self.world.constraint_load()  # MuJoCo-Warp only: how full its constraint buffers got this window
         dt = time.perf_counter() - t0
         metrics = {f"loss/{k}": float(v) for k, v in result.terms.items()}
+        if load is not None:
+            metrics["sim/constraint_rows_peak_share"] = float(load["nefc_peak"].max() / load["njmax"])
+            metrics["sim/overflow_worlds"] = float(load["overflow"].sum())
         clearance = out.clearance.detach()
         metrics.update({
             "loss/total": float(result.total.detach()),

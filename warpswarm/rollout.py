@@ -91,6 +91,10 @@ class PolicyDriver:
         speed = max_speed if max_speed is not None else (world.scene.target_speed if world.scene else 1.0)
         self.max_speed = torch.as_tensor(speed, dtype=torch.float32, device=self.device).expand(n).clone()
         self.robot = robot_tensors(world)
+        # zero-copy views of the world's goal arrays (refreshed in place by every reset)
+        self._goal_xy = wp.to_torch(world.goal_xy_wp)
+        self._target_dir = wp.to_torch(world.target_dir_wp)
+        self._target_fixed = wp.to_torch(world.target_fixed_wp)  # int32, nonzero: fixed direction
         if self.nav is not None and sensor is None:
             sensor = make_sensor(world)
         self.sensor = sensor
@@ -99,6 +103,9 @@ class PolicyDriver:
         self.cmd_yaw_rate = torch.zeros(n, device=self.device)
         self.cmd_heading = self.robot.yaw.clone()
         self.frame = 0
+        self.use_cuda_graph = True
+        """On CUDA, run the locomotion policy step as a captured CUDA graph (:meth:`locomotion_step`)."""
+        self._loco_graph: dict | None = None
 
     @classmethod
     def from_checkpoints(cls, world: SwarmWorld, *, nav: str | None = None, loco: str | None = None, **kw):
@@ -112,10 +119,15 @@ class PolicyDriver:
     # ------------------------------------------------------------------ pieces
     def target_velocity(self) -> torch.Tensor:
         """[n, 2] world-frame target velocity: toward the goal (slowing within ``max_speed`` m of it), or the
-        scene's fixed direction, at the robot's maximum speed."""
-        direction = torch.as_tensor(self.world.target_direction(), dtype=torch.float32, device=self.device)
-        goal = torch.as_tensor(self.world.goal_xy, dtype=torch.float32, device=self.device)
-        dist = torch.linalg.vector_norm(goal - self.robot.pos[:, :2], dim=-1)
+        scene's fixed direction, at the robot's maximum speed.
+
+        :meth:`warpswarm.world.SwarmWorld.target_direction`'s rule, evaluated on the device from the world's goal
+        arrays (no host round trip, so the rollout never waits for the GPU here)."""
+        goal = self._goal_xy
+        delta = goal - self.robot.pos[:, :2]
+        dist = torch.linalg.vector_norm(delta, dim=-1)
+        toward = torch.where((dist > 1e-9).unsqueeze(-1), delta / dist.clamp_min(1e-9).unsqueeze(-1), self._target_dir)
+        direction = torch.where((self._target_fixed != 0).unsqueeze(-1), self._target_dir, toward)
         speed = torch.minimum(dist, self.max_speed)
         return direction * speed.unsqueeze(-1)
 
@@ -172,13 +184,61 @@ class PolicyDriver:
     @torch.no_grad()
     def locomotion_step(self) -> None:
         """Set this control step's leg targets from the current commands (the locomotion policy, or the stance pose
-        without one) and advance the gait clock."""
+        without one) and advance the gait clock.
+
+        On CUDA (with :attr:`use_cuda_graph`) the locomotion policy's observation, forward pass and target write
+        run as one captured CUDA graph (captured at the first call): the commands and gait phase are copied into
+        the graph's input buffers, and the graph writes the world's leg targets in place. On the CPU, or with
+        ``use_cuda_graph = False``, the same operations run eagerly."""
         if self.loco is not None:
-            targets = self.loco.joint_targets(self.loco(self.loco_inputs()))
+            if self.use_cuda_graph and self.device.type == "cuda":
+                self._loco_graph_step()
+            else:
+                targets = self.loco.joint_targets(self.loco(self.loco_inputs()))
+                self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
         else:
             targets = torch.as_tensor(STANCE_Q, device=self.device).expand(self.world.n_robots, 12)
-        self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
+            self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
         self.gait.advance(CONTROL_DT, self.cmd_vel_yaw.norm(dim=-1))
+
+    def _loco_graph_step(self) -> None:
+        g = self._loco_graph
+        if g is None or g["policy"] is not self.loco:
+            g = self._capture_loco_graph()
+        g["phase"].copy_(self.gait.phase)
+        g["cmd_vel_yaw"].copy_(self.cmd_vel_yaw)
+        g["cmd_yaw_rate"].copy_(self.cmd_yaw_rate)
+        g["cmd_heading"].copy_(self.cmd_heading)
+        g["graph"].replay()
+
+    def _capture_loco_graph(self) -> dict:
+        """Capture observation -> locomotion MLP -> leg targets (written into ``world.leg_targets``) as a CUDA
+        graph reading static input buffers; the robot-state views it reads are the world's own arrays."""
+        from warpswarm.policies import loco_observation, wrap_angle
+
+        r = self.robot
+        leg_targets = wp.to_torch(self.world.leg_targets)
+        g = {"policy": self.loco, "phase": self.gait.phase.clone(), "cmd_vel_yaw": self.cmd_vel_yaw.clone(),
+             "cmd_yaw_rate": self.cmd_yaw_rate.clone(), "cmd_heading": self.cmd_heading.clone()}
+
+        def body():
+            obs = loco_observation(g["phase"], g["cmd_vel_yaw"], g["cmd_yaw_rate"],
+                                   wrap_angle(g["cmd_heading"] - r.yaw), r.ang_vel_body, r.rpy[:, :2], r.leg_q,
+                                   r.leg_qd)
+            leg_targets.copy_(self.loco.joint_targets(self.loco(obs)))
+
+        side = torch.cuda.Stream(self.device)
+        side.wait_stream(torch.cuda.current_stream(self.device))
+        with torch.cuda.stream(side):  # warm-up off the capture (cuBLAS handles, workspace), as torch advises
+            for _ in range(2):
+                body()
+        torch.cuda.current_stream(self.device).wait_stream(side)
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            body()
+        g["graph"] = graph
+        self._loco_graph = g
+        return g
 
     def state_dict(self) -> dict:
         """Policy-side state of a running episode (gait clocks, commands, GRU state, depth-noise frame), for

@@ -391,6 +391,18 @@ class SwarmWorld:
                 njmax=njmax_per_robot * per_world,
                 njmax_nnz=njmax_per_robot * per_world * 40,
             )
+        self.njmax = njmax_per_robot * per_world if backend == "mujoco_warp" else None
+        """MuJoCo-Warp's constraint-row capacity per world (``None`` on other engines)."""
+        self._nefc_peak = None
+        if backend == "mujoco_warp":
+            # the solver hitting its iteration cap is a speed setting here, not a fault: keep MuJoCo-Warp's
+            # per-step prints to the capacity overflows (constraint rows, contacts), which :meth:`constraint_load`
+            # also reports
+            from mujoco_warp import OverflowType
+
+            opt = self.solver.mjw_model.opt
+            opt.warn_overflow = int(opt.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+            self._nefc_peak = wp.zeros(self.solver.mjw_data.nefc.shape[0], dtype=int, device=self.device)
 
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
@@ -406,7 +418,10 @@ class SwarmWorld:
         self.spawn_yaw = spawn_yaw
         self.goal_xy = goal_xy
         self.group = group
-        self.goal_xy_wp = wp.array(goal_xy.astype(np.float32), dtype=wp.vec2, device=d)
+        self.goal_xy_wp = wp.zeros(n, dtype=wp.vec2, device=d)
+        self.target_dir_wp = wp.zeros(n, dtype=wp.vec2, device=d)
+        self.target_fixed_wp = wp.zeros(n, dtype=wp.int32, device=d)
+        self._sync_targets()
         self._spawn_xy_wp = wp.zeros(n, dtype=wp.vec2, device=d)
         self._spawn_yaw_wp = wp.zeros(n, dtype=float, device=d)
         self._reset_mask_wp = wp.zeros(n, dtype=int, device=d)
@@ -490,6 +505,20 @@ class SwarmWorld:
                 out[sl] = ep.target_direction(xy[sl])
         return out
 
+    def _sync_targets(self) -> None:
+        """Copy the goals and each robot's target-direction rule (fixed direction, or toward the goal) to the device
+        arrays :attr:`goal_xy_wp`, :attr:`target_dir_wp` and :attr:`target_fixed_wp`, after the episodes changed."""
+        per = self.layout.robots_per_env
+        tdir = np.zeros((self.n_robots, 2))
+        fixed = np.zeros(self.n_robots, dtype=np.int32)
+        for e, ep in enumerate(self.episodes):
+            if ep is not None:
+                sl = slice(e * per, (e + 1) * per)
+                tdir[sl], fixed[sl] = ep.target_dir, ep.target_fixed
+        self.goal_xy_wp.assign(self.goal_xy.astype(np.float32))
+        self.target_dir_wp.assign(tdir.astype(np.float32))
+        self.target_fixed_wp.assign(fixed)
+
     # ------------------------------------------------------------------ stepping
     @property
     def state(self):
@@ -509,6 +538,9 @@ class SwarmWorld:
                 self.state_0.clear_forces()
                 self.collision.collide(self.state_0, self.contacts)
             self.solver.step(self.state_0, self.state_1, self.control, self.contacts, self.sim_dt)
+            if self._nefc_peak is not None:
+                wp.launch(swarm_kernels.track_peak, dim=self._nefc_peak.shape[0],
+                          inputs=[self.solver.mjw_data.nefc], outputs=[self._nefc_peak], device=self.device)
             self.state_0, self.state_1 = self.state_1, self.state_0
         if self.substeps % 2 == 1:
             self.state_1.assign(self.state_0)
@@ -529,6 +561,34 @@ class SwarmWorld:
         else:
             self._simulate()
         self.sim_time += CONTROL_DT
+
+    CAPACITY_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD")
+    """MuJoCo-Warp overflow flags that mean a buffer was too small, so constraints or contacts were dropped."""
+
+    def constraint_load(self, reset: bool = True) -> dict | None:
+        """How full MuJoCo-Warp's per-world buffers got since the last reset (``None`` on other engines).
+
+        Returns:
+            ``{"nefc_peak": [worlds] int, "njmax": int, "overflow": [worlds] bool}``: the most constraint rows any
+            step needed in each world (beyond ``njmax`` the rest were dropped that step), the capacity, and
+            whether a capacity overflow (:attr:`CAPACITY_OVERFLOWS`: constraint rows or contacts) happened.
+            Reading synchronises with the device; ``reset`` starts the next period (peaks and overflow flags
+            zeroed).
+        """
+        if self._nefc_peak is None:
+            return None
+        from mujoco_warp import OverflowType
+
+        mask = 0
+        for name in self.CAPACITY_OVERFLOWS:
+            mask |= int(getattr(OverflowType, name))
+        flags = self.solver.mjw_data.overflow
+        out = {"nefc_peak": self._nefc_peak.numpy().copy(), "njmax": int(self.njmax),
+               "overflow": (flags.numpy() & mask) != 0}
+        if reset:
+            self._nefc_peak.zero_()
+            flags.zero_()
+        return out
 
     def read_state(self) -> RobotState:
         """Gather base pose/velocity and leg joints of every robot into :attr:`robot_state` (one launch)."""
@@ -579,7 +639,7 @@ class SwarmWorld:
         self._reset_mask_wp.assign(mask)
         self._spawn_xy_wp.assign(self.spawn_xy.astype(np.float32))
         self._spawn_yaw_wp.assign(self.spawn_yaw.astype(np.float32))
-        self.goal_xy_wp.assign(self.goal_xy.astype(np.float32))
+        self._sync_targets()
         wp.launch(
             swarm_kernels.reset_robots,
             dim=self.n_robots,
@@ -640,8 +700,8 @@ class SwarmWorld:
         self.leg_targets.assign(saved["leg_targets"])
         self.spawn_xy[:], self.spawn_yaw[:] = saved["spawn_xy"], saved["spawn_yaw"]
         self.goal_xy[:], self.group[:] = saved["goal_xy"], saved["group"]
-        self.goal_xy_wp.assign(self.goal_xy.astype(np.float32))
         self.episodes = list(saved["episodes"])
+        self._sync_targets()
         for g, state in zip(self.env_rngs, saved["rng"], strict=True):
             g.bit_generator.state = state
         self.sim_time = saved["sim_time"]
