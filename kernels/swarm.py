@@ -140,3 +140,13 @@ def track_peak(count: wp.array[int], peak: wp.array[int]):
     i = wp.tid()
     if count[i] > peak[i]:
         peak[i] = count[i]
+
+
+@wp.kernel(enable_backward=False)
+def add_base_velocity(dv: wp.array[wp.vec3], dofs_per_robot: int, joint_qd: wp.array[float]):
+    """Add ``dv[r]`` (world frame [m/s]) to robot ``r``'s base linear velocity in ``joint_qd`` (a push; the angular
+    velocity is left as it is). Launch dim=n_robots."""
+    r = wp.tid()
+    d = r * dofs_per_robot
+    for k in range(3):
+        joint_qd[d + k] = joint_qd[d + k] + dv[r][k]

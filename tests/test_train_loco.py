@@ -110,6 +110,31 @@ def test_grid_spacing_sets_the_start_spots():
         LocoTrainConfig(grid_spacing=0.5)
 
 
+def test_push_changes_only_the_pushed_robots_velocity():
+    from warpswarm.world import SwarmWorld
+
+    w = SwarmWorld([None], n_envs=1, robots_per_env=3, device="cpu", seed=0)
+    w.step()
+    before = w.robot_state.lin_vel.numpy().copy()
+    w.push(np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.0], [0.0, 0.0, 0.0]]))
+    after = w.robot_state.lin_vel.numpy()
+    np.testing.assert_allclose(after - before, [[0, 0, 0], [0.4, -0.3, 0], [0, 0, 0]], atol=1e-6)
+    w.step()  # the pushed robot carries the push into the simulation
+    assert w.robot_state.lin_vel.numpy()[1, 0] > before[1, 0] + 0.2
+
+
+def test_random_pushes_follow_the_interval_and_are_logged():
+    from warpswarm.loco_train import LocoTrainer
+
+    t = LocoTrainer(LocoTrainConfig(robots_per_env=4, opt_steps=1, sim_steps_per_opt_step=4, push_interval=0.05,
+                                    push_velocity=0.5), "cpu")
+    m = t.train_step()
+    # each robot is pushed with probability 1/60 / 0.05 = 1/3 per frame: 16 draws
+    assert 0 < t.pushes < 16 and m["rate/pushed"] == t.pushes / 4
+    with pytest.raises(ValueError, match="push_interval"):
+        LocoTrainConfig(push_interval=-1.0)
+
+
 def test_reset_restarts_the_gait_at_phase_zero_or_at_a_random_phase(trainer):
     import dataclasses
 

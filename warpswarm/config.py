@@ -286,6 +286,12 @@ class LocoTrainConfig:
     """A robot whose |pitch| exceeds this has fallen and is reset [rad]."""
     fall_min_height: float = 0.15
     """A robot whose base is lower than this (about half the 0.295 m stance) has fallen and is reset [m]."""
+    push_interval: float = 0.0
+    """Mean time between random pushes of each robot [s] (0: none). A push adds a horizontal velocity of up to
+    ``push_velocity`` in a random direction to the trunk in the simulation (as legged_gym's ``push_robots``), so the
+    policy meets the knocks of a crowd; the surrogate does not model it."""
+    push_velocity: float = 0.5
+    """Largest velocity change of a push, per horizontal axis [m/s]."""
     checkpoint_every: int = 250
     """Write ``latest.pt`` and a periodic ``step_<N>.pt`` every this many optimisation steps (and at the last); a
     resumed run recomputes the steps after the last one [-]."""
@@ -353,6 +359,9 @@ class LocoTrainConfig:
                 raise ValueError(f"{name} must be >= 0 or None, got {value}")
         if self.distill_updates_per_iter < 1:
             raise ValueError(f"distill_updates_per_iter must be >= 1, got {self.distill_updates_per_iter}")
+        for name in ("push_interval", "push_velocity"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not self.grid_spacing >= 1.0:
             raise ValueError(f"grid_spacing must be >= 1 m (robots start in each other below that), got "
                              f"{self.grid_spacing}")

@@ -167,6 +167,8 @@ class LocoTrainer:
         self.sim_time = 0.0
         self.step_count = 0
         self.falls = 0
+        self.pushes = 0
+        self._pushes_logged = 0
         self.resample_commands(torch.arange(n, device=self.device))
         self.gait.reset(foot_pos=foot_positions(self.world), random_phase=cfg.reset_random_phase)
 
@@ -268,10 +270,22 @@ class LocoTrainer:
         """Apply joint targets, step the simulation one control frame, advance the clock and the gait (frequencies
         following the commanded speeds) and latch the lift-off points of feet that entered swing."""
         self.world.set_leg_targets(wp.from_torch(q_target.detach().contiguous()))
+        if self.cfg.push_interval > 0.0:
+            self.random_pushes()
         self.world.step()
         self.sim_time += CONTROL_DT
         events = self.gait.advance(CONTROL_DT, self.cmd.vel_yaw.norm(dim=-1))
         self.gait.latch_liftoff(foot_positions(self.world), events.lifted)
+
+    def random_pushes(self) -> None:
+        """Push each robot with probability ``CONTROL_DT / push_interval`` this frame: a horizontal velocity change
+        uniform in ``[-push_velocity, push_velocity]`` per axis (drawn from the training generator)."""
+        hit = torch.rand(self.n, generator=self.gen) < CONTROL_DT / self.cfg.push_interval
+        dv = (torch.rand(self.n, 2, generator=self.gen) * 2.0 - 1.0) * self.cfg.push_velocity
+        if hit.any():
+            dv = torch.cat([dv * hit[:, None], torch.zeros(self.n, 1)], dim=1)
+            self.world.push(dv.numpy())
+            self.pushes += int(hit.sum())
 
     def train_step(self) -> dict[str, float]:
         """One optimisation step; returns the metrics of this step."""
@@ -315,6 +329,9 @@ class LocoTrainer:
             "lr": self.scheduler.get_last_lr()[0],
             "grad_norm": float(grad_norm),
         })
+        if self.cfg.push_interval > 0.0:
+            metrics["rate/pushed"] = (self.pushes - self._pushes_logged) / self.n  # pushes this window per robot
+            self._pushes_logged = self.pushes
         return metrics
 
     def set_anchor(self) -> None:

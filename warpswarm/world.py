@@ -436,6 +436,7 @@ class SwarmWorld:
         )
         self.leg_targets = wp.array(np.tile(STANCE_Q, (n, 1)), dtype=float, device=d)
         self._graph = None
+        self._push_wp = None
         self.read_state()
 
     def _check_setup_memory(self, shapes: int, n: int) -> None:
@@ -561,6 +562,18 @@ class SwarmWorld:
         else:
             self._simulate()
         self.sim_time += CONTROL_DT
+
+    def push(self, dv: np.ndarray) -> None:
+        """Add ``dv`` ([n_robots, 3] world frame [m/s], zero rows for robots left alone) to the robots' base
+        velocities now: an external push, felt from the next step on."""
+        dv = np.asarray(dv, dtype=np.float32).reshape(self.n_robots, 3)
+        if self._push_wp is None:
+            self._push_wp = wp.zeros(self.n_robots, dtype=wp.vec3, device=self.device)
+        self._push_wp.assign(dv)
+        wp.launch(swarm_kernels.add_base_velocity, dim=self.n_robots,
+                  inputs=[self._push_wp, self.layout.dofs_per_robot], outputs=[self.state_0.joint_qd],
+                  device=self.device)
+        self.read_state()
 
     CAPACITY_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD")
     """MuJoCo-Warp overflow flags that mean a buffer was too small, so constraints or contacts were dropped."""
