@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""benchmarks/profile_{loco,nav}_update.py: the sections account for the whole update (no timing thresholds)."""
+"""benchmarks/profile_{loco,nav}_update.py: the sections account for the whole update, ``--plain`` times whole
+updates (no timing thresholds)."""
 
 import json
 
@@ -40,6 +41,16 @@ def test_nav_profile_sections_sum_to_the_update(tmp_path):
     sections = r["sections_s_per_update"]
     assert all(v >= 0 for v in sections.values())
     assert sum(sections.values()) == pytest.approx(r["s_per_update"], rel=1e-6)
+
+
+def test_nav_profile_plain_times_whole_updates(tmp_path):
+    mod = load_script("benchmarks/profile_nav_update.py")
+    out = tmp_path / "plain.json"
+    assert mod.main(["--n", "2", "--updates", "2", "--warmup", "0", "--plain", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["plain"] and "sections_s_per_update" not in r and not r["loco_graph"]  # no CUDA graph on the CPU
+    assert len(r["s_per_update_each"]) == 2 and r["s_per_update"] == pytest.approx(sum(r["s_per_update_each"]) / 2)
+    assert r["robot_steps_per_s"] == pytest.approx(2 * 80 / r["s_per_update"])
 
 
 def test_nav_profile_rejects_an_unknown_scene(capsys):
