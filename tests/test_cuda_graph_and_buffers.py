@@ -67,3 +67,28 @@ def test_driver_runs_the_loco_step_eagerly_on_the_cpu():
     driver.locomotion_step()
     assert driver._loco_graph is None
     np.testing.assert_allclose(w.leg_targets.numpy(), expected.numpy(), atol=1e-6)
+
+
+@pytest.mark.parametrize("scene", ["fence_exit_radial", "position_exchange", None])
+def test_target_velocity_follows_the_episode_rule_across_resets(scene):
+    """PolicyDriver.target_velocity (on the device, from the world's goal arrays) against the scenes' own numpy
+    rule, Episode.target_direction, times min(distance to the goal, maximum speed); flat ground heads for the goal."""
+    from warpswarm.nav_train import build_scenes
+    from warpswarm.rollout import PolicyDriver
+    from warpswarm.world import SwarmWorld
+
+    w = SwarmWorld(build_scenes(scene, 1) if scene else [None], n_envs=1, robots_per_env=6, device="cpu", seed=0)
+    driver = PolicyDriver(w)
+    for _ in range(3):
+        # knock the robots sideways first, so a fixed direction and the one toward the goal differ
+        w.push(np.tile([0.0, 1.0, 0.0], (w.n_robots, 1)))
+        for _ in range(20):
+            w.step()
+        xy = w.robot_state.pos.numpy()[:, :2].astype(np.float64)
+        delta = w.goal_xy - xy
+        dist = np.linalg.norm(delta, axis=1)
+        ep = w.episodes[0]
+        direction = ep.target_direction(xy) if ep is not None else delta / dist[:, None]
+        expected = direction * np.minimum(dist, driver.max_speed.numpy())[:, None]
+        np.testing.assert_allclose(driver.target_velocity().numpy(), expected, atol=1e-5)
+        w.reset_robots(np.array([0, 3]))

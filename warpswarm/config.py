@@ -61,11 +61,10 @@ def _check_positive(obj: Any, *names: str) -> None:
             raise ValueError(f"{type(obj).__name__}.{name} must be > 0, got {getattr(obj, name)}")
 
 
-def _check_nonnegative(obj: Any) -> None:
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if not value >= 0:
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be >= 0, got {value}")
+def _check_nonnegative(obj: Any, *names: str) -> None:
+    for name in names:
+        if not getattr(obj, name) >= 0:
+            raise ValueError(f"{type(obj).__name__}.{name} must be >= 0, got {getattr(obj, name)}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -359,9 +358,7 @@ class LocoTrainConfig:
                 raise ValueError(f"{name} must be >= 0 or None, got {value}")
         if self.distill_updates_per_iter < 1:
             raise ValueError(f"distill_updates_per_iter must be >= 1, got {self.distill_updates_per_iter}")
-        for name in ("push_interval", "push_velocity"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        _check_nonnegative(self, "push_interval", "push_velocity")
         if not self.grid_spacing >= 1.0:
             raise ValueError(f"grid_spacing must be >= 1 m (robots start in each other below that), got "
                              f"{self.grid_spacing}")

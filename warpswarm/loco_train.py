@@ -167,8 +167,7 @@ class LocoTrainer:
         self.sim_time = 0.0
         self.step_count = 0
         self.falls = 0
-        self.pushes = 0
-        self._pushes_logged = 0
+        self.pushes = 0  # pushes in the current window (rate/pushed)
         self.resample_commands(torch.arange(n, device=self.device))
         self.gait.reset(foot_pos=foot_positions(self.world), random_phase=cfg.reset_random_phase)
 
@@ -290,6 +289,7 @@ class LocoTrainer:
     def train_step(self) -> dict[str, float]:
         """One optimisation step; returns the metrics of this step."""
         t0 = time.perf_counter()
+        self.pushes = 0
         joint_target, w = self.rollout()
         w, bad_window = sanitize_window(w)
         self.load_window(w)
@@ -330,8 +330,7 @@ class LocoTrainer:
             "grad_norm": float(grad_norm),
         })
         if self.cfg.push_interval > 0.0:
-            metrics["rate/pushed"] = (self.pushes - self._pushes_logged) / self.n  # pushes this window per robot
-            self._pushes_logged = self.pushes
+            metrics["rate/pushed"] = self.pushes / self.n  # pushes this window per robot
         return metrics
 
     def set_anchor(self) -> None:

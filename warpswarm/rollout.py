@@ -121,8 +121,8 @@ class PolicyDriver:
         """[n, 2] world-frame target velocity: toward the goal (slowing within ``max_speed`` m of it), or the
         scene's fixed direction, at the robot's maximum speed.
 
-        :meth:`warpswarm.world.SwarmWorld.target_direction`'s rule, evaluated on the device from the world's goal
-        arrays (no host round trip, so the rollout never waits for the GPU here)."""
+        :meth:`warpswarm.scenes.schema.Episode.target_direction`'s rule, evaluated on the device from the world's
+        goal arrays (no host round trip, so the rollout never waits for the GPU here)."""
         goal = self._goal_xy
         delta = goal - self.robot.pos[:, :2]
         dist = torch.linalg.vector_norm(delta, dim=-1)
@@ -146,14 +146,17 @@ class PolicyDriver:
         obs = nav_observation(self.target_velocity(), self.max_speed, r.lin_vel, r.yaw, yaw_rate, up)
         return depth_n, obs
 
-    def loco_inputs(self) -> torch.Tensor:
-        """[n, 35] locomotion observation for the current commands."""
+    def loco_inputs(self, phase=None, cmd_vel_yaw=None, cmd_yaw_rate=None, cmd_heading=None) -> torch.Tensor:
+        """[n, 35] locomotion observation for the current commands and gait phase (or the ones given)."""
         from warpswarm.policies import loco_observation, wrap_angle
 
         r = self.robot
-        return loco_observation(self.gait.phase, self.cmd_vel_yaw, self.cmd_yaw_rate,
-                                wrap_angle(self.cmd_heading - r.yaw), r.ang_vel_body, r.rpy[:, :2], r.leg_q,
-                                r.leg_qd)
+        phase = self.gait.phase if phase is None else phase
+        cmd_vel_yaw = self.cmd_vel_yaw if cmd_vel_yaw is None else cmd_vel_yaw
+        cmd_yaw_rate = self.cmd_yaw_rate if cmd_yaw_rate is None else cmd_yaw_rate
+        cmd_heading = self.cmd_heading if cmd_heading is None else cmd_heading
+        return loco_observation(phase, cmd_vel_yaw, cmd_yaw_rate, wrap_angle(cmd_heading - r.yaw), r.ang_vel_body,
+                                r.rpy[:, :2], r.leg_q, r.leg_qd)
 
     def straight_command(self) -> None:
         """Command the target velocity directly (no navigation policy), heading along it."""
@@ -190,14 +193,13 @@ class PolicyDriver:
         run as one captured CUDA graph (captured at the first call): the commands and gait phase are copied into
         the graph's input buffers, and the graph writes the world's leg targets in place. On the CPU, or with
         ``use_cuda_graph = False``, the same operations run eagerly."""
-        if self.loco is not None:
-            if self.use_cuda_graph and self.device.type == "cuda":
-                self._loco_graph_step()
-            else:
-                targets = self.loco.joint_targets(self.loco(self.loco_inputs()))
-                self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
+        if self.loco is not None and self.use_cuda_graph and self.device.type == "cuda":
+            self._loco_graph_step()
         else:
-            targets = torch.as_tensor(STANCE_Q, device=self.device).expand(self.world.n_robots, 12)
+            if self.loco is not None:
+                targets = self.loco.joint_targets(self.loco(self.loco_inputs()))
+            else:
+                targets = torch.as_tensor(STANCE_Q, device=self.device).expand(self.world.n_robots, 12)
             self.world.set_leg_targets(wp.from_torch(targets.contiguous().float()))
         self.gait.advance(CONTROL_DT, self.cmd_vel_yaw.norm(dim=-1))
 
@@ -214,17 +216,12 @@ class PolicyDriver:
     def _capture_loco_graph(self) -> dict:
         """Capture observation -> locomotion MLP -> leg targets (written into ``world.leg_targets``) as a CUDA
         graph reading static input buffers; the robot-state views it reads are the world's own arrays."""
-        from warpswarm.policies import loco_observation, wrap_angle
-
-        r = self.robot
         leg_targets = wp.to_torch(self.world.leg_targets)
         g = {"policy": self.loco, "phase": self.gait.phase.clone(), "cmd_vel_yaw": self.cmd_vel_yaw.clone(),
              "cmd_yaw_rate": self.cmd_yaw_rate.clone(), "cmd_heading": self.cmd_heading.clone()}
 
         def body():
-            obs = loco_observation(g["phase"], g["cmd_vel_yaw"], g["cmd_yaw_rate"],
-                                   wrap_angle(g["cmd_heading"] - r.yaw), r.ang_vel_body, r.rpy[:, :2], r.leg_q,
-                                   r.leg_qd)
+            obs = self.loco_inputs(g["phase"], g["cmd_vel_yaw"], g["cmd_yaw_rate"], g["cmd_heading"])
             leg_targets.copy_(self.loco.joint_targets(self.loco(obs)))
 
         side = torch.cuda.Stream(self.device)

@@ -491,21 +491,6 @@ class SwarmWorld:
                 spawn_xy[sl], spawn_yaw[sl], goal_xy[sl], group[sl] = ep.spawn_xy, ep.spawn_yaw, ep.goal_xy, ep.group
         return spawn_xy, spawn_yaw, goal_xy, group
 
-    def target_direction(self) -> np.ndarray:
-        """[n_robots, 2] unit direction of each robot's target velocity at its current position (toward its goal,
-        or the scene's fixed direction for that group)."""
-        xy = self.robot_state.pos.numpy()[:, :2]
-        out = np.zeros((self.n_robots, 2))
-        per = self.layout.robots_per_env
-        for e, ep in enumerate(self.episodes):
-            sl = slice(e * per, (e + 1) * per)
-            if ep is None:
-                d = self.goal_xy[sl] - xy[sl]
-                out[sl] = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-            else:
-                out[sl] = ep.target_direction(xy[sl])
-        return out
-
     def _sync_targets(self) -> None:
         """Copy the goals and each robot's target-direction rule (fixed direction, or toward the goal) to the device
         arrays :attr:`goal_xy_wp`, :attr:`target_dir_wp` and :attr:`target_fixed_wp`, after the episodes changed."""
