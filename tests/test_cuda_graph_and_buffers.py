@@ -52,6 +52,19 @@ def test_constraint_load_is_none_on_the_c_engine():
     assert w.backend == "mujoco_cpu" and w.constraint_load() is None and w.njmax is None
 
 
+@pytest.mark.parametrize("engine", ["auto", "mujoco_cpu", "mujoco_warp"])
+def test_sim_solver_setting_picks_the_engine(engine):
+    """--sim.solver reaches the world (it was once dropped by SimConfig.world_kwargs, so every CPU run used the C
+    engine whatever it asked for); auto is the C engine on the CPU."""
+    from warpswarm.config import NavTrainConfig, parse_config
+    from warpswarm.world import SwarmWorld
+
+    cfg = parse_config(NavTrainConfig, ["--sim.solver", engine])
+    w = SwarmWorld([None], n_envs=1, robots_per_env=1, device="cpu", seed=0, **cfg.sim.world_kwargs())
+    assert w.backend == ("mujoco_cpu" if engine == "auto" else engine)
+    assert (w.constraint_load() is None) == (w.backend == "mujoco_cpu")
+
+
 def test_driver_runs_the_loco_step_eagerly_on_the_cpu():
     """use_cuda_graph is on by default and has no effect on the CPU: the targets come from the eager policy."""
     import torch

@@ -107,6 +107,7 @@ class SimConfig:
     def world_kwargs(self) -> dict:
         """Keyword arguments of :class:`warpswarm.world.SwarmWorld` taken from these settings."""
         return {
+            "backend": self.solver,
             "substeps": self.substeps,
             "contact_gap": self.contact_gap,
             "solver": None if self.constraint_solver == "auto" else self.constraint_solver,
