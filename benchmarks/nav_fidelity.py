@@ -17,6 +17,7 @@ how the settings can be compared without a GPU.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
 import sys
@@ -42,7 +43,9 @@ def parse_setting(text: str) -> dict:
 
 def summarise(metrics_path: Path, robots: int) -> dict:
     """Turnover, success and timeout shares per window, buffer peak and median update time of one run."""
-    rows = [json.loads(line) for line in metrics_path.read_text().splitlines() if line.strip()]
+    from warpswarm.runs import read_metrics
+
+    rows = read_metrics(metrics_path)
     if not rows:
         raise RuntimeError(f"{metrics_path}: no update was logged")
     times = [b["time"] - a["time"] for a, b in zip(rows, rows[1:])]
@@ -82,16 +85,13 @@ def main(argv: list[str] | None = None) -> int:
 
     from warpswarm import nav_train
     from warpswarm.bench import device_name
+    from warpswarm.runs import METRICS_FILE, read_metrics
 
     out = Path(args.json)
-    done = set()
-    if out.exists():
-        for line in out.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                done.add((r["setting"], r["engine"], r["envs"], r["robots_per_env"], r["seed"], r["updates_asked"]))
-    with tempfile.TemporaryDirectory() as tmp:
-        root = Path(args.runs_root or tmp)
+    done = {(r["setting"], r["engine"], r["envs"], r["robots_per_env"], r["seed"], r["updates_asked"])
+            for r in (read_metrics(out) if out.exists() else [])}
+    with tempfile.TemporaryDirectory() if args.runs_root is None else contextlib.nullcontext(args.runs_root) as tmp:
+        root = Path(tmp)
         for text, s in settings:
             key = (text, args.engine, args.envs, args.n, args.seed, args.updates)
             if key in done:
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                    "card": device_name(args.device), "scene": args.scene, "envs": args.envs,
                    "robots_per_env": args.n, "seed": args.seed, "updates_asked": args.updates,
                    "wall_s": time.perf_counter() - start,
-                   **summarise(root / run / "metrics.jsonl", args.envs * args.n),
+                   **summarise(root / run / METRICS_FILE, args.envs * args.n),
                    "command": "python benchmarks/nav_fidelity.py " + " ".join(argv if argv is not None else sys.argv[1:])}
             with out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
