@@ -5,7 +5,10 @@
 The scene runs to its horizon (or ``--seconds``). ``--seeds K`` runs K independent episodes side by side as K
 environments of one world; environment ``e`` samples its spawns and goals with the generator ``(seed, e)``, so seed
 ``e`` of a run is the same episode whatever K is. Robots are not reset after success: they stop being counted
-(:mod:`warpswarm.metrics` gives every definition). The run stops early once every robot has succeeded or turned over.
+(:mod:`warpswarm.metrics` gives every definition); the navigation policy keeps steering them to their goal point and
+a baseline controller stops them, so they stand on the finish line, or with ``--finished walk-on`` they walk on past
+it along their course, out of the way of the robots behind them. The run stops early once every robot has succeeded
+or turned over.
 The JSON holds one :func:`warpswarm.metrics.summarize` dict per seed and their aggregate; the PNG shows the
 completion curves and the minimum robot–robot and robot–obstacle distances with the paper's safety lines.
 """
@@ -29,6 +32,10 @@ from warpswarm.metrics import (
     EpisodeMetrics,
     EpisodeRecord,
 )
+
+
+FINISHED_MODES = ("stay", "walk_on")
+"""What a robot does after reaching its goal region (:func:`evaluate`'s ``finished``)."""
 
 
 class EvalError(ValueError):
@@ -100,9 +107,12 @@ def _load_snapshot(snap: EpisodeSnapshots, world, driver, done, frames: int) -> 
 
 
 def _episode_loop(world, driver, frames: int, on_frame, *, progress: bool, stop_when_done: bool,
-                  snapshots: EpisodeSnapshots | None, done: np.ndarray, first: int, payload) -> int:
+                  snapshots: EpisodeSnapshots | None, done: np.ndarray, first: int, payload,
+                  walk_on: bool = False) -> int:
     """Step frames ``first .. frames - 1`` (``on_frame(k)`` after each), snapshot ``payload()`` on the way; returns
-    the number of frames the episode has when it stops."""
+    the number of frames the episode has when it stops. With ``walk_on`` a robot that reaches its goal region walks
+    on past it (:meth:`SwarmWorld.walk_on`, :attr:`PolicyDriver.finished`) instead of stopping there."""
+    import torch
     from tqdm import tqdm
 
     n = world.n_robots
@@ -115,7 +125,13 @@ def _episode_loop(world, driver, frames: int, on_frame, *, progress: bool, stop_
             driver.active = ~done
         driver.act()
         world.step()
-        done |= on_frame(k)
+        now_done = on_frame(k)
+        if walk_on and (now_done & ~done).any():
+            arrived = now_done & ~done & world.reached_goal()
+            world.walk_on(arrived)
+            finished = np.zeros(n, dtype=bool) if driver.finished is None else driver.finished.cpu().numpy()
+            driver.finished = torch.as_tensor(finished | arrived, device=driver.device)
+        done |= now_done
         if progress and k % 30 == 0:
             bar.set_postfix(done=f"{int(done.sum())}/{n}")
         if stop_when_done and done.all():
@@ -136,7 +152,7 @@ def _frame_of(world) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 def record_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
-                   snapshots: EpisodeSnapshots | None = None) -> EpisodeRecord:
+                   snapshots: EpisodeSnapshots | None = None, walk_on: bool = False) -> EpisodeRecord:
     """Step ``world`` under ``driver`` for up to ``frames`` control steps and record every frame.
 
     Args:
@@ -148,6 +164,8 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
         snapshots: save the episode (with every recorded frame) every ``snapshots.every_s`` seconds and continue from
             ``snapshots.path`` when it exists (:class:`EpisodeSnapshots`); :func:`run_episode` keeps only the
             metrics, and its snapshots stay small.
+        walk_on: robots that reach their goal region walk on past it (:meth:`SwarmWorld.walk_on`) instead of
+            stopping on the finish line, where they would stand in the way of the robots behind them.
 
     Returns:
         The :class:`EpisodeRecord` (obstacles from the world's scenes).
@@ -178,7 +196,7 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
                            for name, a in arrays.items()}}
 
     last = _episode_loop(world, driver, frames, on_frame, progress=progress, stop_when_done=stop_when_done,
-                         snapshots=snapshots, done=done, first=first, payload=payload)
+                         snapshots=snapshots, done=done, first=first, payload=payload, walk_on=walk_on)
     geometry = [scene_obstacles_xy(s) for s in world.scenes]
     horizon = frames * CONTROL_DT
     a = arrays
@@ -188,7 +206,7 @@ def record_episode(world, driver, frames: int, *, progress: bool = True, stop_wh
 
 
 def run_episode(world, driver, frames: int, *, progress: bool = True, stop_when_done: bool = True,
-                snapshots: EpisodeSnapshots | None = None) -> list[EpisodeMetrics]:
+                snapshots: EpisodeSnapshots | None = None, walk_on: bool = False) -> list[EpisodeMetrics]:
     """Step ``world`` under ``driver`` like :func:`record_episode`, gathering each environment's metrics as it goes
     (:class:`warpswarm.metrics.EpisodeMetrics`) instead of recording the trajectories.
 
@@ -235,7 +253,7 @@ def run_episode(world, driver, frames: int, *, progress: bool = True, stop_when_
 
     _episode_loop(world, driver, frames, on_frame, progress=progress, stop_when_done=stop_when_done,
                   snapshots=snapshots, done=done, first=first,
-                  payload=lambda k: {"metrics": [m.state_dict() for m in metrics]})
+                  payload=lambda k: {"metrics": [m.state_dict() for m in metrics]}, walk_on=walk_on)
     return metrics
 
 
@@ -258,10 +276,14 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
              loco: str | None = "default", seeds: int = 1, seconds: float | None = None, device: str | None = None,
              seed: int = 0, progress: bool = True, max_speed: float | None = None,
              supersample: int | None = None, ppo: str | None = None, snapshot: str | Path | None = None,
-             snapshot_every_s: float = 300.0, substeps: int = 4) -> dict:
+             snapshot_every_s: float = 300.0, substeps: int = 4, finished: str = "stay") -> dict:
     """Run the evaluation (module doc) and return ``{"config", "per_seed", "aggregate", "traces"}``.
 
     ``substeps``: physics steps per 60 Hz frame (the trainers' ``--sim.substeps``).
+    ``finished``: what a robot does once it reached its goal region: ``"stay"`` (the default, every committed
+    result): the navigation policy keeps steering it to its goal point and a baseline controller stops it, so
+    finished robots stand on the finish line; ``"walk_on"``: it walks on past it along its course
+    (:meth:`SwarmWorld.walk_on`).
 
     ``traces`` holds per seed the completion curve and minimum-distance traces (numpy arrays, for the plot).
     With ``snapshot`` the running episode is saved there every ``snapshot_every_s`` s and continued from it when the
@@ -281,6 +303,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         raise EvalError("give one of a navigation policy, a PPO checkpoint or a controller")
     if controller is not None and controller not in CONTROLLERS:
         raise EvalError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    if finished not in FINISHED_MODES:
+        raise EvalError(f"unknown finished mode {finished!r}; choose one of {', '.join(FINISHED_MODES)}")
     if seeds < 1 or n < 1:
         raise EvalError(f"need at least one seed and one robot, got seeds={seeds}, n={n}")
     try:
@@ -333,6 +357,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
                "max_speed": max_speed, "horizon_s": horizon}
     if substeps != 4:  # named only when not the default, so that snapshots and results from before still match
         episode["substeps"] = substeps
+    if finished != "stay":  # likewise named only when not the default
+        episode["finished"] = finished
     snaps = None
     if snapshot is not None:
         from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, DEFAULT_NAV_CHECKPOINT, resolve_checkpoint
@@ -346,7 +372,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
                "loco_sha256": None if loco_file is None else file_sha256(loco_file)}
         snaps = EpisodeSnapshots(path=Path(snapshot), key=key, every_s=float(snapshot_every_s))
     t0 = time.perf_counter()
-    metrics = run_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps)
+    metrics = run_episode(world, driver, int(round(horizon / CONTROL_DT)), progress=progress, snapshots=snaps,
+                          walk_on=finished == "walk_on")
     wall = time.perf_counter() - t0 + (snaps.earlier_wall_s if snaps is not None else 0.0)
     per_seed, traces = [], []
     for e, m in enumerate(metrics):
@@ -440,6 +467,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default=None, help="Warp device (default: the GPU when there is one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--substeps", type=int, default=4, help="physics substeps per 60 Hz frame")
+    parser.add_argument("--finished", default="stay", choices=("stay", "walk-on"),
+                        help="what robots that reached their goal region do: stay (default: the policy keeps "
+                             "steering them to their goal point on the finish line, a controller stops them "
+                             "there) or walk on past it along their course")
     parser.add_argument("--snapshot", default=None,
                         help="save the running episode to this file and continue from it when it exists "
                              "(removed once the JSON is written)")
@@ -464,7 +495,8 @@ def main(argv: list[str] | None = None) -> int:
         result = evaluate(args.scene, n, policy=policy, controller=args.controller, loco=args.loco,
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
                           progress=not args.no_progress, supersample=args.camera_supersample, ppo=args.ppo,
-                          snapshot=args.snapshot, snapshot_every_s=args.snapshot_every, substeps=args.substeps)
+                          snapshot=args.snapshot, snapshot_every_s=args.snapshot_every, substeps=args.substeps,
+                          finished=args.finished.replace("-", "_"))
     except EvalError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -702,21 +702,18 @@ class PPODriver(PolicyDriver):
         return cls.from_config(world, actor, config, loco=loco, sensor=sensor, **kw)
 
     @torch.no_grad()
-    def act(self) -> None:
-        """This control step's leg targets; every 4th step a new command from the actor."""
-        if self.frame % NAV_EVERY == 0:
-            from tensordict import TensorDict
+    def navigation_command(self) -> None:
+        """The actor's command (every 4th control step, from :meth:`PolicyDriver.act`)."""
+        from tensordict import TensorDict
 
-            from warpswarm.policies import nav_command
+        from warpswarm.policies import nav_command
 
-            depth, obs = self.nav_inputs()
-            n = self.world.n_robots
-            out = self.actor(TensorDict({"depth": depth, "nav": obs}, batch_size=[n], device=self.device))
-            cmd = nav_command(out, self.robot.yaw, self.max_speed, max_yaw_rate=self.max_yaw_rate,
-                              max_heading_offset=self.max_heading_offset)
-            self.cmd_vel_yaw, self.cmd_yaw_rate, self.cmd_heading = cmd.vel_yaw_frame, cmd.yaw_rate, cmd.heading
-        self.locomotion_step()
-        self.frame += 1
+        depth, obs = self.nav_inputs()
+        n = self.world.n_robots
+        out = self.actor(TensorDict({"depth": depth, "nav": obs}, batch_size=[n], device=self.device))
+        cmd = nav_command(out, self.robot.yaw, self.max_speed, max_yaw_rate=self.max_yaw_rate,
+                          max_heading_offset=self.max_heading_offset)
+        self.cmd_vel_yaw, self.cmd_yaw_rate, self.cmd_heading = cmd.vel_yaw_frame, cmd.yaw_rate, cmd.heading
 
 
 # ---------------------------------------------------------------------------------------------------------------

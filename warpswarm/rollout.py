@@ -106,6 +106,9 @@ class PolicyDriver:
         self.use_cuda_graph = True
         """On CUDA, run the locomotion policy step as a captured CUDA graph (:meth:`locomotion_step`)."""
         self._loco_graph: dict | None = None
+        self.finished: torch.Tensor | None = None
+        """[n] bool (or ``None``): robots that finished and walk on (:meth:`SwarmWorld.walk_on`): every navigation
+        step commands them the straight target velocity instead of the navigator's command."""
 
     @classmethod
     def from_checkpoints(cls, world: SwarmWorld, *, nav: str | None = None, loco: str | None = None, **kw):
@@ -172,17 +175,36 @@ class PolicyDriver:
     def act(self) -> None:
         """Compute this control step's leg targets (and, every 4th step, new navigation commands)."""
         if self.frame % NAV_EVERY == 0:
-            if self.nav is not None:
-                from warpswarm.policies import nav_command
-
-                depth, obs = self.nav_inputs()
-                out, self.hidden = self.nav(depth, obs, self.hidden)
-                cmd = nav_command(out, self.robot.yaw, self.max_speed)
-                self.cmd_vel_yaw, self.cmd_yaw_rate, self.cmd_heading = cmd.vel_yaw_frame, cmd.yaw_rate, cmd.heading
-            else:
-                self.straight_command()
+            self.navigation_command()
+            if self.finished is not None and bool(self.finished.any()):
+                self._walk_on_command()
         self.locomotion_step()
         self.frame += 1
+
+    def navigation_command(self) -> None:
+        """Set the velocity, yaw-rate and heading commands of every robot (15 Hz): the navigation policy's, or the
+        straight target velocity without one. Subclasses put another navigator here."""
+        if self.nav is not None:
+            from warpswarm.policies import nav_command
+
+            depth, obs = self.nav_inputs()
+            out, self.hidden = self.nav(depth, obs, self.hidden)
+            cmd = nav_command(out, self.robot.yaw, self.max_speed)
+            self.cmd_vel_yaw, self.cmd_yaw_rate, self.cmd_heading = cmd.vel_yaw_frame, cmd.yaw_rate, cmd.heading
+        else:
+            self.straight_command()
+
+    def _walk_on_command(self) -> None:
+        """Robots in :attr:`finished` walk straight along their target velocity, whatever the navigator said."""
+        from warpswarm.policies import world_to_yaw_frame, wrap_angle
+
+        f = self.finished
+        tv = self.target_velocity()[f]
+        yaw = self.robot.yaw[f]
+        heading = torch.atan2(tv[:, 1], tv[:, 0])
+        self.cmd_vel_yaw[f] = world_to_yaw_frame(tv, yaw)
+        self.cmd_heading[f] = heading
+        self.cmd_yaw_rate[f] = torch.clamp(wrap_angle(heading - yaw), -1.0, 1.0)
 
     @torch.no_grad()
     def locomotion_step(self) -> None:
@@ -249,6 +271,8 @@ class PolicyDriver:
             out["hidden"] = self.hidden.clone()
         if self.sensor is not None:
             out["sensor_frame"] = int(self.sensor.frame_counter.numpy()[0])
+        if self.finished is not None:
+            out["finished"] = self.finished.clone()
         return out
 
     def load_state_dict(self, state: dict) -> None:
@@ -263,6 +287,7 @@ class PolicyDriver:
                     raise ValueError(f"driver state {name!r} does not fit this driver")
                 current.copy_(state[name].to(current.device))
         self.frame = int(state["frame"])
+        self.finished = state["finished"].to(self.device).clone() if "finished" in state else None
         if "sensor_frame" in state:
             self.sensor.reset_noise(state["sensor_frame"])
 

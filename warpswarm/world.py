@@ -48,6 +48,10 @@ TURNOVER_ANGLE = 0.5
 FALLEN_HEIGHT = 0.15
 """A trunk below this height [m] counts as fallen."""
 
+WALK_ON_DISTANCE = 1000.0
+"""How far beyond a finished robot its goal moves in :meth:`SwarmWorld.walk_on` [m]: far enough that the target
+velocity stays at full speed for any horizon of the committed scenes."""
+
 
 BACKENDS = ("mujoco_cpu", "mujoco_warp", "xpbd", "featherstone")
 """Forward engines: MuJoCo's C engine (CPU), MuJoCo-Warp, and Newton's XPBD and Featherstone solvers (the
@@ -650,6 +654,24 @@ class SwarmWorld:
         lt[idx] = STANCE_Q
         self.leg_targets.assign(lt)
         self.read_state()
+
+    def walk_on(self, robots: np.ndarray, distance: float = WALK_ON_DISTANCE) -> None:
+        """Send the given robots (indices or a boolean mask) on past their goal: each one's goal moves ``distance``
+        m beyond its current position along its course (its episode's target direction at spawn; +x on flat
+        ground), so a robot that finished walks on at full speed instead of stopping on the finish line. The goal
+        regions and what counts as success do not change."""
+        robots = np.asarray(robots)
+        idx = np.flatnonzero(robots) if robots.dtype == bool else robots.astype(np.int64)
+        if idx.size == 0:
+            return
+        per = self.layout.robots_per_env
+        course = np.tile(np.array([1.0, 0.0]), (self.n_robots, 1))
+        for e, ep in enumerate(self.episodes):
+            if ep is not None:
+                course[e * per:(e + 1) * per] = ep.target_dir
+        xy = self.robot_state.pos.numpy()[idx, :2].astype(np.float64)
+        self.goal_xy[idx] = xy + distance * course[idx]
+        self._sync_targets()
 
     def _respawn_flat(self, sel: np.ndarray, pos: np.ndarray, env_slice: slice, rng: np.random.Generator) -> None:
         """Flat ground: respawn each robot at its grid spot, or at a random free spot of the grid's area when
