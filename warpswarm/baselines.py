@@ -302,12 +302,11 @@ class ControllerDriver(PolicyDriver):
 
     def straight_command(self) -> None:
         """Run the controller and set the velocity, heading and yaw-rate commands (called at 15 Hz by ``act``)."""
-        from warpswarm.policies import world_to_yaw_frame, wrap_angle
+        from warpswarm.policies import wrap_angle
+        from warpswarm.rollout import heading_commands
 
         v, heading = self.controller(self.controller_input())
         self.last_velocity = v
         vt = torch.as_tensor(v, dtype=torch.float32, device=self.device)
         ht = torch.as_tensor(heading, dtype=torch.float32, device=self.device)
-        self.cmd_vel_yaw = world_to_yaw_frame(vt, self.robot.yaw)
-        self.cmd_heading = wrap_angle(ht)
-        self.cmd_yaw_rate = torch.clamp(wrap_angle(ht - self.robot.yaw), -1.0, 1.0)
+        self.cmd_vel_yaw, self.cmd_heading, self.cmd_yaw_rate = heading_commands(vt, wrap_angle(ht), self.robot.yaw)

@@ -126,8 +126,9 @@ def _episode_loop(world, driver, frames: int, on_frame, *, progress: bool, stop_
         driver.act()
         world.step()
         now_done = on_frame(k)
-        if walk_on and (now_done & ~done).any():
-            arrived = now_done & ~done & world.reached_goal()
+        fresh = now_done & ~done
+        if walk_on and fresh.any():
+            arrived = fresh & world.reached_goal()
             world.walk_on(arrived)
             finished = np.zeros(n, dtype=bool) if driver.finished is None else driver.finished.cpu().numpy()
             driver.finished = torch.as_tensor(finished | arrived, device=driver.device)

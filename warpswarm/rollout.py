@@ -7,7 +7,6 @@ All per-robot quantities are torch tensors on the world's device, read zero-copy
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +61,14 @@ def foot_positions(world: SwarmWorld) -> torch.Tensor:
     # each robot's environment origin, from the device copies the world keeps for its state kernels
     origin = wp.to_torch(world.env_origin_wp)[wp.to_torch(world.robot_env_wp).long()]
     return centre - origin[:, None, :]
+
+
+def heading_commands(velocity: torch.Tensor, heading: torch.Tensor, yaw: torch.Tensor):
+    """The locomotion commands for a world-frame velocity [n, 2] and a heading [n] of robots at ``yaw`` [n]:
+    (velocity in each robot's yaw frame, the heading, yaw rate toward it clamped to +-1 rad/s)."""
+    from warpswarm.policies import world_to_yaw_frame, wrap_angle
+
+    return world_to_yaw_frame(velocity, yaw), heading, torch.clamp(wrap_angle(heading - yaw), -1.0, 1.0)
 
 
 class PolicyDriver:
@@ -163,13 +170,9 @@ class PolicyDriver:
 
     def straight_command(self) -> None:
         """Command the target velocity directly (no navigation policy), heading along it."""
-        from warpswarm.policies import world_to_yaw_frame
-
         tv = self.target_velocity()
-        self.cmd_vel_yaw = world_to_yaw_frame(tv, self.robot.yaw)
-        self.cmd_heading = torch.atan2(tv[:, 1], tv[:, 0])
-        self.cmd_yaw_rate = torch.clamp(
-            torch.remainder(self.cmd_heading - self.robot.yaw + math.pi, 2 * math.pi) - math.pi, -1.0, 1.0)
+        self.cmd_vel_yaw, self.cmd_heading, self.cmd_yaw_rate = heading_commands(
+            tv, torch.atan2(tv[:, 1], tv[:, 0]), self.robot.yaw)
 
     @torch.no_grad()
     def act(self) -> None:
@@ -196,15 +199,10 @@ class PolicyDriver:
 
     def _walk_on_command(self) -> None:
         """Robots in :attr:`finished` walk straight along their target velocity, whatever the navigator said."""
-        from warpswarm.policies import world_to_yaw_frame, wrap_angle
-
         f = self.finished
         tv = self.target_velocity()[f]
-        yaw = self.robot.yaw[f]
-        heading = torch.atan2(tv[:, 1], tv[:, 0])
-        self.cmd_vel_yaw[f] = world_to_yaw_frame(tv, yaw)
-        self.cmd_heading[f] = heading
-        self.cmd_yaw_rate[f] = torch.clamp(wrap_angle(heading - yaw), -1.0, 1.0)
+        self.cmd_vel_yaw[f], self.cmd_heading[f], self.cmd_yaw_rate[f] = heading_commands(
+            tv, torch.atan2(tv[:, 1], tv[:, 0]), self.robot.yaw[f])
 
     @torch.no_grad()
     def locomotion_step(self) -> None:

@@ -53,6 +53,12 @@ WALK_ON_DISTANCE = 1000.0
 velocity stays at full speed for any horizon of the committed scenes."""
 
 
+def _robot_indices(robots) -> np.ndarray:
+    """Robot indices from indices or a boolean mask over robots."""
+    robots = np.asarray(robots)
+    return np.flatnonzero(robots) if robots.dtype == bool else robots.astype(np.int64)
+
+
 BACKENDS = ("mujoco_cpu", "mujoco_warp", "xpbd", "featherstone")
 """Forward engines: MuJoCo's C engine (CPU), MuJoCo-Warp, and Newton's XPBD and Featherstone solvers (the
 alternatives of the simulator benchmark; same model, gains and timestep)."""
@@ -616,8 +622,7 @@ class SwarmWorld:
             xy: optional [k, 2] explicit spawn positions (environment frame) [m] instead of sampled ones.
             yaw: optional [k] explicit headings [rad] (with ``xy``).
         """
-        robots = np.asarray(robots)
-        idx = np.flatnonzero(robots) if robots.dtype == bool else robots.astype(np.int64)
+        idx = _robot_indices(robots)
         if idx.size == 0:
             return
         pos = self.robot_state.pos.numpy()[:, :2]
@@ -660,8 +665,7 @@ class SwarmWorld:
         m beyond its current position along its course (its episode's target direction at spawn; +x on flat
         ground), so a robot that finished walks on at full speed instead of stopping on the finish line. The goal
         regions and what counts as success do not change."""
-        robots = np.asarray(robots)
-        idx = np.flatnonzero(robots) if robots.dtype == bool else robots.astype(np.int64)
+        idx = _robot_indices(robots)
         if idx.size == 0:
             return
         per = self.layout.robots_per_env
