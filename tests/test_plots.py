@@ -23,6 +23,17 @@ def test_learning_curve_from_a_metrics_file(tmp_path):
     assert not (tmp_path / "x.png").exists()
 
 
+def test_robot_steps_come_from_the_config_not_the_resume_gap():
+    from warpswarm.plots import robot_steps
+
+    # three steps 1 s apart, then a 30 s restart before the fourth (a resumed run), each step 1,000 robot-steps
+    rows = [{"step": s, "time": t, "perf/robot_steps_per_s": 1000.0} for s, t in ((1, 1.0), (2, 2.0), (3, 3.0), (4, 33.0))]
+    config = {"envs": 2, "robots_per_env": 5, "sim_steps_per_opt_step": 100}
+    assert robot_steps(rows, config).tolist() == [1000.0, 2000.0, 3000.0, 4000.0]
+    # without a config the rate times the wall-clock counts the restart as steps
+    assert robot_steps(rows)[-1] == pytest.approx(33_000.0)
+
+
 def test_committed_policies_load():
     import torch
 

@@ -2,13 +2,16 @@
 """Learning curves of a training run: ``python -m warpswarm.plots runs/NAME --out curve.png [--title ...]``.
 
 Reads ``metrics.jsonl`` (written every optimisation step by both trainers) and draws every ``loss/*`` term and every
-``rate/*`` against robot-steps (the ``perf/robot_steps_per_s`` figure times each step's wall-clock, summed) and
-against wall-clock, smoothed over a moving window.
+``rate/*`` against robot-steps and against wall-clock, smoothed over a moving window. Robot-steps are the step number
+times the robots and simulation steps per optimisation step of the run's ``config.json`` when it sits beside the
+metrics; without it, the ``perf/robot_steps_per_s`` figure times the wall-clock between logged steps, summed (which
+also counts a resumed run's restart and any checkpoint writing as steps).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -25,6 +28,20 @@ def trailing_mean(y: np.ndarray, k: int) -> np.ndarray:
     c = np.cumsum(np.insert(y, 0, 0.0))
     head = c[1:k] / np.arange(1, k)
     return np.concatenate([head, (c[k:] - c[:-k]) / k])
+
+
+def robot_steps(rows: list[dict], config: dict | None = None) -> np.ndarray:
+    """Cumulative robot-steps at each logged row: exact from ``config`` (``envs``, ``robots_per_env`` and
+    ``sim_steps_per_opt_step``, as both trainers write it) and each row's ``step``; else estimated from
+    ``perf/robot_steps_per_s`` times the wall-clock between rows."""
+    keys = ("envs", "robots_per_env", "sim_steps_per_opt_step")
+    if config is not None and all(isinstance(config.get(k), int) for k in keys):
+        per_step = config["envs"] * config["robots_per_env"] * config["sim_steps_per_opt_step"]
+        return np.array([r["step"] for r in rows], dtype=float) * per_step
+    t = np.array([r["time"] for r in rows])
+    dt = np.diff(t, prepend=t[0] - (t[1] - t[0]))
+    rate = np.array([r.get("perf/robot_steps_per_s", 0.0) for r in rows])
+    return np.cumsum(rate * dt)
 
 
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
@@ -56,9 +73,9 @@ def learning_curve(run: str | Path, out: str | Path, *, title: str | None = None
         raise ValueError(f"{path}: fewer than two logged steps")
     t = np.array([r["time"] for r in rows])
     wall = t - t[0]
-    dt = np.diff(t, prepend=t[0] - (t[1] - t[0]))
-    rate = np.array([r.get("perf/robot_steps_per_s", 0.0) for r in rows])
-    samples = np.cumsum(rate * dt)
+    config_file = (path if path.is_dir() else path.parent) / "config.json"
+    config = json.loads(config_file.read_text()) if config_file.is_file() else None
+    samples = robot_steps(rows, config)
     losses = sorted(k for k in rows[0] if k.startswith("loss/") and k != "loss/total")
     rates = sorted(k for k in rows[0] if k.startswith("rate/") and "nan" not in k)
     fig, axes = plt.subplots(2, 2, figsize=(12, 7))
