@@ -1,0 +1,135 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Where the circular fence's crowd stalls: commanded against realised speed, and where the robots are.
+
+``python benchmarks/fence_crowd.py [--policy default] [--n 96] [--seconds 36] [--seed 0] [--substeps 4]
+[--device cpu] --json OUT.json [--plot OUT.png]``
+
+Runs the evaluation episode of ``train/eval.py --scene circular_fence`` (same world, seed and driver) and, at every
+navigation step (15 Hz), records over the robots still in the race (not yet in their goal region, not turned over; latched, as the
+episode's outcomes are, so a robot standing on the finish line's edge is not counted again): the mean and 10/50/90th percentiles
+of the commanded planar speed (the navigation policy's velocity setpoint), the mean realised planar speed, and how
+many are where (inside the fence away from it, within 1.5 m of the fence inside it, through an exit and beyond).
+A policy that asks for speed the robots do not get is blocked by the crowd or the fence; one that asks for little
+is slowing them itself. The plot shows both speeds and the counts over time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+ZONES = ("inside", "at_fence", "outside")
+"""Robots not yet home by their distance r from the fence's centre: r < R - 1.5 m, R - 1.5 m <= r < R, r >= R."""
+AT_FENCE_BAND = 1.5  # [m] inside the fence's centre line
+
+
+def fence_radius(scene) -> float:
+    """The circular fence's centre-line radius [m]: the largest distance of a fence segment's centre from the origin."""
+    centres = [np.hypot(o.center[0], o.center[1]) for o in scene.obstacles]
+    if not centres:
+        raise ValueError(f"scene {scene.name!r} has no obstacles")
+    return float(np.max(centres))
+
+
+def zone_counts(xy: np.ndarray, radius: float) -> dict[str, int]:
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    inside = r < radius - AT_FENCE_BAND
+    outside = r >= radius
+    return {"inside": int(inside.sum()), "at_fence": int((~inside & ~outside).sum()), "outside": int(outside.sum())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="benchmarks/fence_crowd.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="default", help="navigation checkpoint (default: the committed one)")
+    parser.add_argument("--n", type=int, default=96)
+    parser.add_argument("--seconds", type=float, default=36.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--substeps", type=int, default=4)
+    parser.add_argument("--device", default=None)
+    parser.add_argument("--json", required=True)
+    parser.add_argument("--plot", default=None)
+    args = parser.parse_args(argv)
+
+    import torch
+
+    from warpswarm.checkpoints import load_loco_policy, load_nav_policy
+    from warpswarm.evaluate import run_episode, write_json_atomic
+    from warpswarm.rollout import PolicyDriver
+    from warpswarm.scenes import find_scene, load_scene
+    from warpswarm.world import CONTROL_DT, SwarmWorld
+
+    scene = load_scene(find_scene("circular_fence"))
+    radius = fence_radius(scene)
+    world = SwarmWorld(scene, n_envs=1, robots_per_env=args.n, device=args.device, seed=args.seed,
+                       substeps=args.substeps)
+    rows: list[dict] = []
+    out = np.zeros(world.n_robots, dtype=bool)  # latched like the episode's outcomes: reached the goal or turned over
+
+    class Probe(PolicyDriver):
+        def navigation_command(self) -> None:
+            super().navigation_command()
+            out[:] |= world.reached_goal() | world.turned_over()
+            active = ~out
+            if not active.any():
+                return
+            cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]
+            vel = torch.linalg.norm(self.robot.lin_vel[:, :2], dim=-1).cpu().numpy()[active]
+            xy = self.robot.pos[:, :2].cpu().numpy()[active]
+            rows.append({"t_s": round(self.frame * CONTROL_DT, 4), "active": int(active.sum()),
+                         "cmd_speed_mean": float(cmd.mean()),
+                         "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],
+                         "speed_mean": float(vel.mean()), **zone_counts(xy, radius)})
+
+    driver = Probe(world, loco=load_loco_policy("default"), nav=load_nav_policy(args.policy), seed=args.seed)
+    metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True)
+    summary = metrics[0].summary(metrics[0].proximity())
+    later = [r for r in rows if r["t_s"] >= 10.0] or rows
+    result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
+                         "seconds": args.seconds, "substeps": args.substeps, "device": str(world.device),
+                         "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
+              "outcomes": summary["outcomes"],
+              "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
+                            "speed_mean": float(np.mean([r["speed_mean"] for r in later])),
+                            **{z: float(np.mean([r[z] for r in later])) for z in ZONES}},
+              "rows": rows}
+    write_json_atomic(result, args.json)
+    a = result["after_10s"]
+    print(f"{summary['outcomes']}; from 10 s on, robots not home: commanded {a['cmd_speed_mean']:.2f} m/s, "
+          f"moving {a['speed_mean']:.2f} m/s; {a['inside']:.0f} inside, {a['at_fence']:.0f} within "
+          f"{AT_FENCE_BAND} m of the fence, {a['outside']:.0f} out of it")
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        t = [r["t_s"] for r in rows]
+        fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 3.6))
+        ax0.plot(t, [r["cmd_speed_mean"] for r in rows], label="commanded (mean)")
+        ax0.fill_between(t, [r["cmd_speed_p10_p50_p90"][0] for r in rows],
+                         [r["cmd_speed_p10_p50_p90"][2] for r in rows], alpha=0.2, label="commanded 10-90 %")
+        ax0.plot(t, [r["speed_mean"] for r in rows], label="realised (mean)")
+        ax0.set(xlabel="time [s]", ylabel="planar speed [m/s]", title="robots not yet home")
+        ax0.legend(fontsize=8)
+        for z in ZONES:
+            ax1.plot(t, [r[z] for r in rows], label=z.replace("_", " "))
+        ax1.set(xlabel="time [s]", ylabel="robots", title=f"where they are (fence radius {radius:.1f} m)")
+        ax1.legend(fontsize=8)
+        for ax in (ax0, ax1):
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"circular fence, {args.n} robots, policy {args.policy}", fontsize=9)
+        fig.tight_layout()
+        tmp = Path(args.plot).with_name(Path(args.plot).stem + ".tmp.png")
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
