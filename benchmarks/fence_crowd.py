@@ -5,10 +5,11 @@
 [--device cpu] --json OUT.json [--plot OUT.png]``
 
 Runs the evaluation episode of ``train/eval.py --scene circular_fence`` (same world, seed and driver) and, at every
-navigation step (15 Hz), records over the robots still in the race (not yet in their goal region, not turned over; latched, as the
-episode's outcomes are, so a robot standing on the finish line's edge is not counted again): the mean and 10/50/90th percentiles
-of the commanded planar speed (the navigation policy's velocity setpoint), the mean realised planar speed, and how
-many are where (inside the fence away from it, within 1.5 m of the fence inside it, through an exit and beyond).
+navigation step (15 Hz), records over the robots still in the race (not yet in their goal region and not turned
+over, latched as the episode's outcomes are, so a robot standing on the finish line's edge is not counted again):
+the mean and 10/50/90th percentiles of the commanded planar speed (the navigation policy's velocity setpoint), the
+mean realised planar speed, and how many are where (inside the fence away from it, within 1.5 m of the fence inside
+it, through an exit and beyond).
 A policy that asks for speed the robots do not get is blocked by the crowd or the fence; one that asks for little
 is slowing them itself. The plot shows both speeds and the counts over time.
 """
@@ -25,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 ZONES = ("inside", "at_fence", "outside")
-"""Robots not yet home by their distance r from the fence's centre: r < R - 1.5 m, R - 1.5 m <= r < R, r >= R."""
+"""Robots still in the race by their distance r from the fence's centre: r < R - 1.5 m, R - 1.5 m <= r < R, r >= R."""
 AT_FENCE_BAND = 1.5  # [m] inside the fence's centre line
 
 
@@ -61,11 +62,20 @@ def main(argv: list[str] | None = None) -> int:
     from warpswarm.checkpoints import load_loco_policy, load_nav_policy
     from warpswarm.evaluate import run_episode, write_json_atomic
     from warpswarm.rollout import PolicyDriver
+    from warpswarm.runs import CheckpointNotFoundError
     from warpswarm.scenes import find_scene, load_scene
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
     scene = load_scene(find_scene("circular_fence"))
     radius = fence_radius(scene)
+    if not 1 <= args.n <= scene.max_robots:
+        print(f"error: the circular fence spawns 1 to {scene.max_robots} robots, asked for {args.n}", file=sys.stderr)
+        return 2
+    try:
+        nav, loco = load_nav_policy(args.policy), load_loco_policy("default")
+    except (CheckpointNotFoundError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     world = SwarmWorld(scene, n_envs=1, robots_per_env=args.n, device=args.device, seed=args.seed,
                        substeps=args.substeps)
     rows: list[dict] = []
@@ -86,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                          "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],
                          "speed_mean": float(vel.mean()), **zone_counts(xy, radius)})
 
-    driver = Probe(world, loco=load_loco_policy("default"), nav=load_nav_policy(args.policy), seed=args.seed)
+    driver = Probe(world, loco=loco, nav=nav, seed=args.seed)
     metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True)
     summary = metrics[0].summary(metrics[0].proximity())
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
@@ -100,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
               "rows": rows}
     write_json_atomic(result, args.json)
     a = result["after_10s"]
-    print(f"{summary['outcomes']}; from 10 s on, robots not home: commanded {a['cmd_speed_mean']:.2f} m/s, "
+    print(f"{summary['outcomes']}; from 10 s on, robots still in the race: commanded {a['cmd_speed_mean']:.2f} m/s, "
           f"moving {a['speed_mean']:.2f} m/s; {a['inside']:.0f} inside, {a['at_fence']:.0f} within "
           f"{AT_FENCE_BAND} m of the fence, {a['outside']:.0f} out of it")
     if args.plot:
@@ -109,13 +119,15 @@ def main(argv: list[str] | None = None) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        from warpswarm.plots import save_figure
+
         t = [r["t_s"] for r in rows]
         fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 3.6))
         ax0.plot(t, [r["cmd_speed_mean"] for r in rows], label="commanded (mean)")
         ax0.fill_between(t, [r["cmd_speed_p10_p50_p90"][0] for r in rows],
                          [r["cmd_speed_p10_p50_p90"][2] for r in rows], alpha=0.2, label="commanded 10-90 %")
         ax0.plot(t, [r["speed_mean"] for r in rows], label="realised (mean)")
-        ax0.set(xlabel="time [s]", ylabel="planar speed [m/s]", title="robots not yet home")
+        ax0.set(xlabel="time [s]", ylabel="planar speed [m/s]", title="robots still in the race")
         ax0.legend(fontsize=8)
         for z in ZONES:
             ax1.plot(t, [r[z] for r in rows], label=z.replace("_", " "))
@@ -125,9 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             ax.grid(alpha=0.3)
         fig.suptitle(f"circular fence, {args.n} robots, policy {args.policy}", fontsize=9)
         fig.tight_layout()
-        tmp = Path(args.plot).with_name(Path(args.plot).stem + ".tmp.png")
-        fig.savefig(tmp, dpi=110)
-        tmp.replace(args.plot)
+        save_figure(fig, args.plot)
     return 0
 
 

@@ -27,3 +27,11 @@ def test_zone_counts_split_by_distance_from_the_centre(crowd):
     xy = np.array([[0.0, 0.0], [r - band - 0.01, 0.0], [0.0, r - band + 0.01], [r - 0.01, 0.0], [r + 0.01, 0.0],
                    [8.0, 3.0]])
     assert crowd.zone_counts(xy, r) == {"inside": 2, "at_fence": 2, "outside": 2}
+
+
+def test_bad_input_exits_non_zero_and_writes_nothing(crowd, tmp_path, capsys):
+    out = tmp_path / "crowd.json"
+    assert crowd.main(["--n", "500", "--json", str(out)]) == 2
+    assert crowd.main(["--policy", str(tmp_path / "missing.pt"), "--json", str(out)]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    assert not out.exists()

@@ -27,7 +27,8 @@ def test_robot_steps_come_from_the_config_not_the_resume_gap():
     from warpswarm.plots import robot_steps
 
     # three steps 1 s apart, then a 30 s restart before the fourth (a resumed run), each step 1,000 robot-steps
-    rows = [{"step": s, "time": t, "perf/robot_steps_per_s": 1000.0} for s, t in ((1, 1.0), (2, 2.0), (3, 3.0), (4, 33.0))]
+    rows = [{"step": s, "time": t, "perf/robot_steps_per_s": 1000.0}
+            for s, t in ((1, 1.0), (2, 2.0), (3, 3.0), (4, 33.0))]
     config = {"envs": 2, "robots_per_env": 5, "sim_steps_per_opt_step": 100}
     assert robot_steps(rows, config).tolist() == [1000.0, 2000.0, 3000.0, 4000.0]
     # without a config the rate times the wall-clock counts the restart as steps
