@@ -79,13 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     world = SwarmWorld(scene, n_envs=1, robots_per_env=args.n, device=args.device, seed=args.seed,
                        substeps=args.substeps)
     rows: list[dict] = []
-    out = np.zeros(world.n_robots, dtype=bool)  # latched like the episode's outcomes: reached the goal or turned over
 
     class Probe(PolicyDriver):
+        active = np.ones(world.n_robots, dtype=bool)
+        """The robots still in the race: the episode loop sets it before every control step (``~done``)."""
+
         def navigation_command(self) -> None:
             super().navigation_command()
-            out[:] |= world.reached_goal() | world.turned_over()
-            active = ~out
+            active = self.active
             if not active.any():
                 return
             cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]

@@ -130,8 +130,8 @@ def _episode_loop(world, driver, frames: int, on_frame, *, progress: bool, stop_
         if walk_on and fresh.any():
             arrived = fresh & world.reached_goal()
             world.walk_on(arrived)
-            finished = np.zeros(n, dtype=bool) if driver.finished is None else driver.finished.cpu().numpy()
-            driver.finished = torch.as_tensor(finished | arrived, device=driver.device)
+            arrived = torch.as_tensor(arrived, device=driver.device)
+            driver.finished = arrived if driver.finished is None else driver.finished | arrived
         done |= now_done
         if progress and k % 30 == 0:
             bar.set_postfix(done=f"{int(done.sum())}/{n}")
