@@ -12,6 +12,10 @@ mean realised planar speed, and how many are where (inside the fence away from i
 it, through an exit and beyond).
 A policy that asks for speed the robots do not get is blocked by the crowd or the fence; one that asks for little
 is slowing them itself. The plot shows both speeds and the counts over time.
+Per robot it also records the spawn point, the outcome, and whether the straight line from the spawn to the goal
+runs clear of the fence (through an exit, :func:`line_blocked`): robots whose line is blocked get out only by leaving
+it, so their share out is what the policy adds to walking straight at the goal. The third panel maps the spawns by
+outcome.
 """
 
 from __future__ import annotations
@@ -43,6 +47,58 @@ def zone_counts(xy: np.ndarray, radius: float) -> dict[str, int]:
     inside = r < radius - AT_FENCE_BAND
     outside = r >= radius
     return {"inside": int(inside.sum()), "at_fence": int((~inside & ~outside).sum()), "outside": int(outside.sum())}
+
+
+LINE_MARGIN = 0.2  # [m] clearance a robot's straight line needs from the fence: about a Go2's half width
+
+
+def line_blocked(start: np.ndarray, end: np.ndarray, boxes: np.ndarray, margin: float = LINE_MARGIN,
+                 samples: int = 400) -> np.ndarray:
+    """[n] bool: whether the segment from ``start[i]`` to ``end[i]`` (both [n, 2]) passes within ``margin`` of any
+    box (rows cx, cy, yaw, half_x, half_y, as :func:`warpswarm.nav_train.scene_obstacles_xy`), tested at
+    ``samples`` evenly spaced points."""
+    u = np.linspace(0.0, 1.0, samples)[None, :, None]
+    pts = start[:, None, :] + u * (end - start)[:, None, :]  # [n, samples, 2]
+    blocked = np.zeros(len(start), dtype=bool)
+    for cx, cy, yaw, hx, hy in boxes:
+        d = pts - np.array([cx, cy])
+        c, s = np.cos(yaw), np.sin(yaw)
+        lx, ly = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
+        blocked |= ((np.abs(lx) <= hx + margin) & (np.abs(ly) <= hy + margin)).any(axis=1)
+    return blocked
+
+
+def exit_angles(scene) -> np.ndarray:
+    """Polar angles [rad] of the ring fence's openings, sorted: the midpoints of the gaps between consecutive fence
+    segment centres that are wider than twice the median spacing."""
+    a = np.sort([np.arctan2(o.center[1], o.center[0]) for o in scene.obstacles])
+    step = np.diff(np.concatenate([a, [a[0] + 2 * np.pi]]))
+    wide = np.flatnonzero(step > 2 * np.median(step))
+    return np.sort(np.angle(np.exp(1j * (a[wide] + step[wide] / 2))))
+
+
+def between_exits(start: np.ndarray, end: np.ndarray, radius: float, exits: np.ndarray,
+                  samples: int = 400) -> np.ndarray:
+    """[n] bool: whether the segment ``start[i]`` -> ``end[i]`` first reaches the fence ring (``radius``) at a polar
+    angle between the first and the last opening (``exits``, sorted), i.e. on the fence piece between the exits."""
+    u = np.linspace(0.0, 1.0, samples)[None, :, None]
+    pts = start[:, None, :] + u * (end - start)[:, None, :]
+    reach = np.hypot(pts[..., 0], pts[..., 1]) >= radius
+    first = np.where(reach.any(axis=1), reach.argmax(axis=1), samples - 1)
+    hit = pts[np.arange(len(start)), first]
+    phi = np.arctan2(hit[:, 1], hit[:, 0])
+    return reach.any(axis=1) & (phi > exits[0]) & (phi < exits[-1])
+
+
+def outcome_by_line(outcome: np.ndarray, blocked: np.ndarray,
+                    between: np.ndarray | None = None) -> dict[str, dict[str, int]]:
+    """Outcome counts of the robots whose straight line is clear and of those whose line the fence blocks; with
+    ``between``, the blocked ones split again into those whose line meets the fence between the exits and beside."""
+    groups = [("line_clear", ~blocked), ("line_blocked", blocked)]
+    if between is not None:
+        groups += [("blocked_between_exits", blocked & between), ("blocked_beside_exits", blocked & ~between)]
+    return {name: {o: int(((outcome == o) & sel).sum()) for o in ("success", "timeout", "turnover")}
+            | {"robots": int(sel.sum())} for name, sel in groups}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,7 +134,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     world = SwarmWorld(scene, n_envs=1, robots_per_env=args.n, device=args.device, seed=args.seed,
                        substeps=args.substeps)
+    from warpswarm.nav_train import scene_obstacles_xy
+
+    spawn_xy = world.spawn_xy.copy()  # environment frame = world frame for the one environment
+    blocked = line_blocked(spawn_xy, world.goal_xy.copy(), scene_obstacles_xy(scene)[1])
+    between = between_exits(spawn_xy, world.goal_xy.copy(), radius, exit_angles(scene))
+    outcome = np.full(world.n_robots, "timeout", dtype=object)
     rows: list[dict] = []
+
+    def settle(finished: np.ndarray) -> None:
+        """Latch the outcome of robots that left the race (``finished``) and have none yet."""
+        fresh = finished & (outcome == "timeout")
+        if fresh.any():
+            over = world.turned_over()
+            outcome[fresh & over] = "turnover"
+            outcome[fresh & ~over & world.reached_goal()] = "success"
 
     class Probe(PolicyDriver):
         active = np.ones(world.n_robots, dtype=bool)
@@ -87,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         def navigation_command(self) -> None:
             super().navigation_command()
             active = self.active
+            settle(~active)
             if not active.any():
                 return
             cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]
@@ -100,6 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     driver = Probe(world, loco=loco, nav=nav, seed=args.seed)
     metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True)
     summary = metrics[0].summary(metrics[0].proximity())
+    settle(world.reached_goal() | world.turned_over())
+    by_line = outcome_by_line(outcome, blocked, between)
+    latched = {o: int((outcome == o).sum()) for o in ("success", "timeout", "turnover")}
+    if latched != summary["outcomes"]:  # a robot that left the race between two navigation steps and came back
+        print(f"note: per-robot outcomes {latched} differ from the episode's {summary['outcomes']}", file=sys.stderr)
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "device": str(world.device),
@@ -108,12 +184,19 @@ def main(argv: list[str] | None = None) -> int:
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
                             "speed_mean": float(np.mean([r["speed_mean"] for r in later])),
                             **{z: float(np.mean([r[z] for r in later])) for z in ZONES}},
+              "by_straight_line": by_line, "line_margin_m": LINE_MARGIN,
+              "robots": [{"spawn_xy": [round(float(v), 3) for v in spawn_xy[i]], "line_blocked": bool(blocked[i]),
+                          "line_meets_fence_between_exits": bool(blocked[i] and between[i]),
+                          "outcome": str(outcome[i])} for i in range(world.n_robots)],
               "rows": rows}
     write_json_atomic(result, args.json)
     a = result["after_10s"]
     print(f"{summary['outcomes']}; from 10 s on, robots still in the race: commanded {a['cmd_speed_mean']:.2f} m/s, "
           f"moving {a['speed_mean']:.2f} m/s; {a['inside']:.0f} inside, {a['at_fence']:.0f} within "
           f"{AT_FENCE_BAND} m of the fence, {a['outside']:.0f} out of it")
+    for name, c in by_line.items():
+        print(f"straight line {name.replace('line_', '').replace('_', ' ')}: {c['success']} of {c['robots']} out, "
+              f"{c['timeout']} timeouts, {c['turnover']} turned over")
     if args.plot:
         import matplotlib
 
@@ -123,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         from warpswarm.plots import save_figure
 
         t = [r["t_s"] for r in rows]
-        fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 3.6))
+        fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(16, 4.0), gridspec_kw={"width_ratios": [1, 1, 1.1]})
         ax0.plot(t, [r["cmd_speed_mean"] for r in rows], label="commanded (mean)")
         ax0.fill_between(t, [r["cmd_speed_p10_p50_p90"][0] for r in rows],
                          [r["cmd_speed_p10_p50_p90"][2] for r in rows], alpha=0.2, label="commanded 10-90 %")
@@ -134,7 +217,17 @@ def main(argv: list[str] | None = None) -> int:
             ax1.plot(t, [r[z] for r in rows], label=z.replace("_", " "))
         ax1.set(xlabel="time [s]", ylabel="robots", title=f"where they are (fence radius {radius:.1f} m)")
         ax1.legend(fontsize=8)
-        for ax in (ax0, ax1):
+        for o in scene.obstacles:
+            ax2.plot(o.center[0], o.center[1], "s", color="0.4", ms=2)
+        for o, color in (("success", "tab:green"), ("timeout", "tab:orange"), ("turnover", "tab:red")):
+            for b, marker in ((False, "o"), (True, "x")):
+                sel = (outcome == o) & (blocked == b)
+                if sel.any():
+                    ax2.plot(spawn_xy[sel, 0], spawn_xy[sel, 1], marker, color=color, ms=4, ls="none",
+                             label=f"{o}, line {'blocked' if b else 'clear'} ({int(sel.sum())})")
+        ax2.set(xlabel="x [m]", ylabel="y [m]", title="spawns by outcome (goal straight ahead, +x)", aspect="equal")
+        ax2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+        for ax in (ax0, ax1, ax2):
             ax.grid(alpha=0.3)
         fig.suptitle(f"circular fence, {args.n} robots, policy {args.policy}", fontsize=9)
         fig.tight_layout()

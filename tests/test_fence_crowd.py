@@ -29,6 +29,43 @@ def test_zone_counts_split_by_distance_from_the_centre(crowd):
     assert crowd.zone_counts(xy, r) == {"inside": 2, "at_fence": 2, "outside": 2}
 
 
+def test_straight_lines_through_the_exits_are_clear_and_the_rest_blocked(crowd):
+    from warpswarm.nav_train import scene_obstacles_xy
+
+    scene = load_scene(find_scene("circular_fence"))
+    boxes = scene_obstacles_xy(scene)[1]
+    # exits centred at +-30 deg on the 5.9 m ring: a line along +x at y = 5.9 sin(30 deg) passes through the middle;
+    # at y = 0 and y = +-5 it meets the fence between or beside the exits
+    y = np.array([2.95, -2.95, 0.0, 5.0, -5.0])
+    start = np.stack([np.full_like(y, -1.0), y], axis=1)
+    end = np.stack([np.full_like(y, 9.0), y], axis=1)
+    assert crowd.line_blocked(start, end, boxes).tolist() == [False, False, True, True, True]
+    # a margin wider than the exit's half width (1 m) blocks even the middle
+    assert crowd.line_blocked(start[:1], end[:1], boxes, margin=1.1).tolist() == [True]
+
+
+def test_exit_angles_and_which_lines_meet_the_fence_between_them(crowd):
+    scene = load_scene(find_scene("circular_fence"))
+    exits = crowd.exit_angles(scene)
+    np.testing.assert_allclose(np.degrees(exits), [-30.0, 30.0], atol=1.0)
+    radius = crowd.fence_radius(scene)
+    y = np.array([0.0, 1.5, -1.5, 5.0, -5.0])
+    start = np.stack([np.full_like(y, -1.0), y], axis=1)
+    end = np.stack([np.full_like(y, 9.0), y], axis=1)
+    # along +x these meet the ring at 0, +-15 deg (the fence piece between the exits) and +-58 deg (beside them)
+    assert crowd.between_exits(start, end, radius, exits).tolist() == [True, True, True, False, False]
+    # a line that never reaches the ring meets no fence
+    assert crowd.between_exits(np.zeros((1, 2)), np.array([[1.0, 0.0]]), radius, exits).tolist() == [False]
+
+
+def test_outcome_by_line_counts_each_class(crowd):
+    outcome = np.array(["success", "timeout", "success", "turnover"], dtype=object)
+    blocked = np.array([False, False, True, True])
+    assert crowd.outcome_by_line(outcome, blocked) == {
+        "line_clear": {"success": 1, "timeout": 1, "turnover": 0, "robots": 2},
+        "line_blocked": {"success": 1, "timeout": 0, "turnover": 1, "robots": 2}}
+
+
 def test_bad_input_exits_non_zero_and_writes_nothing(crowd, tmp_path, capsys):
     out = tmp_path / "crowd.json"
     assert crowd.main(["--n", "500", "--json", str(out)]) == 2
