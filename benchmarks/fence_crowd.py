@@ -13,9 +13,9 @@ it, through an exit and beyond).
 A policy that asks for speed the robots do not get is blocked by the crowd or the fence; one that asks for little
 is slowing them itself. The plot shows both speeds and the counts over time.
 Per robot it also records the spawn point, the outcome, and whether the straight line from the spawn to the goal
-runs clear of the fence (through an exit, :func:`line_blocked`): robots whose line is blocked get out only by leaving
-it, so their share out is what the policy adds to walking straight at the goal. The third panel maps the spawns by
-outcome.
+runs clear of the fence (through an exit, :func:`line_blocked`) or meets it between the exits or beside them
+(:func:`between_exits`): robots whose line is blocked get out only by leaving it, so their share out is what the
+policy adds to walking straight at the goal. The third panel maps the spawns by outcome.
 """
 
 from __future__ import annotations
@@ -52,13 +52,18 @@ def zone_counts(xy: np.ndarray, radius: float) -> dict[str, int]:
 LINE_MARGIN = 0.2  # [m] clearance a robot's straight line needs from the fence: about a Go2's half width
 
 
+def _segment_points(start: np.ndarray, end: np.ndarray, samples: int) -> np.ndarray:
+    """[n, samples, 2] evenly spaced points on the segments ``start[i]`` -> ``end[i]`` (both [n, 2])."""
+    u = np.linspace(0.0, 1.0, samples)[None, :, None]
+    return start[:, None, :] + u * (end - start)[:, None, :]
+
+
 def line_blocked(start: np.ndarray, end: np.ndarray, boxes: np.ndarray, margin: float = LINE_MARGIN,
                  samples: int = 400) -> np.ndarray:
     """[n] bool: whether the segment from ``start[i]`` to ``end[i]`` (both [n, 2]) passes within ``margin`` of any
     box (rows cx, cy, yaw, half_x, half_y, as :func:`warpswarm.nav_train.scene_obstacles_xy`), tested at
     ``samples`` evenly spaced points."""
-    u = np.linspace(0.0, 1.0, samples)[None, :, None]
-    pts = start[:, None, :] + u * (end - start)[:, None, :]  # [n, samples, 2]
+    pts = _segment_points(start, end, samples)
     blocked = np.zeros(len(start), dtype=bool)
     for cx, cy, yaw, hx, hy in boxes:
         d = pts - np.array([cx, cy])
@@ -81,8 +86,7 @@ def between_exits(start: np.ndarray, end: np.ndarray, radius: float, exits: np.n
                   samples: int = 400) -> np.ndarray:
     """[n] bool: whether the segment ``start[i]`` -> ``end[i]`` first reaches the fence ring (``radius``) at a polar
     angle between the first and the last opening (``exits``, sorted), i.e. on the fence piece between the exits."""
-    u = np.linspace(0.0, 1.0, samples)[None, :, None]
-    pts = start[:, None, :] + u * (end - start)[:, None, :]
+    pts = _segment_points(start, end, samples)
     reach = np.hypot(pts[..., 0], pts[..., 1]) >= radius
     first = np.where(reach.any(axis=1), reach.argmax(axis=1), samples - 1)
     hit = pts[np.arange(len(start)), first]
@@ -174,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     settle(world.reached_goal() | world.turned_over())
     by_line = outcome_by_line(outcome, blocked, between)
     latched = {o: int((outcome == o).sum()) for o in ("success", "timeout", "turnover")}
-    if latched != summary["outcomes"]:  # a robot that left the race between two navigation steps and came back
+    if latched != summary["outcomes"]:  # one that reached its goal and was pushed off it before the next step
         print(f"note: per-robot outcomes {latched} differ from the episode's {summary['outcomes']}", file=sys.stderr)
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
