@@ -141,18 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     from warpswarm.nav_train import scene_obstacles_xy
 
     spawn_xy = world.spawn_xy.copy()  # environment frame = world frame for the one environment
-    blocked = line_blocked(spawn_xy, world.goal_xy.copy(), scene_obstacles_xy(scene)[1])
-    between = between_exits(spawn_xy, world.goal_xy.copy(), radius, exit_angles(scene))
-    outcome = np.full(world.n_robots, "timeout", dtype=object)
+    blocked = line_blocked(spawn_xy, world.goal_xy, scene_obstacles_xy(scene)[1])
+    between = between_exits(spawn_xy, world.goal_xy, radius, exit_angles(scene))
     rows: list[dict] = []
-
-    def settle(finished: np.ndarray) -> None:
-        """Latch the outcome of robots that left the race (``finished``) and have none yet."""
-        fresh = finished & (outcome == "timeout")
-        if fresh.any():
-            over = world.turned_over()
-            outcome[fresh & over] = "turnover"
-            outcome[fresh & ~over & world.reached_goal()] = "success"
 
     class Probe(PolicyDriver):
         active = np.ones(world.n_robots, dtype=bool)
@@ -161,7 +152,6 @@ def main(argv: list[str] | None = None) -> int:
         def navigation_command(self) -> None:
             super().navigation_command()
             active = self.active
-            settle(~active)
             if not active.any():
                 return
             cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]
@@ -175,11 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     driver = Probe(world, loco=loco, nav=nav, seed=args.seed)
     metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True)
     summary = metrics[0].summary(metrics[0].proximity())
-    settle(world.reached_goal() | world.turned_over())
+    outcome = metrics[0].outcomes()  # the episode's own per-robot outcomes, behind summary["outcomes"]
     by_line = outcome_by_line(outcome, blocked, between)
-    latched = {o: int((outcome == o).sum()) for o in ("success", "timeout", "turnover")}
-    if latched != summary["outcomes"]:  # one that reached its goal and was pushed off it before the next step
-        print(f"note: per-robot outcomes {latched} differ from the episode's {summary['outcomes']}", file=sys.stderr)
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "device": str(world.device),
@@ -221,8 +208,8 @@ def main(argv: list[str] | None = None) -> int:
             ax1.plot(t, [r[z] for r in rows], label=z.replace("_", " "))
         ax1.set(xlabel="time [s]", ylabel="robots", title=f"where they are (fence radius {radius:.1f} m)")
         ax1.legend(fontsize=8)
-        for o in scene.obstacles:
-            ax2.plot(o.center[0], o.center[1], "s", color="0.4", ms=2)
+        for segment in scene.obstacles:
+            ax2.plot(segment.center[0], segment.center[1], "s", color="0.4", ms=2)
         for o, color in (("success", "tab:green"), ("timeout", "tab:orange"), ("turnover", "tab:red")):
             for b, marker in ((False, "o"), (True, "x")):
                 sel = (outcome == o) & (blocked == b)

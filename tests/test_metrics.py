@@ -217,6 +217,7 @@ def test_streamed_metrics_equal_the_recorded_ones_across_a_snapshot():
     np.testing.assert_array_equal(second.proximity().min_obstacle_distance, prox.min_obstacle_distance)
     for a, b in zip(second.event_frames(), event_frames(rec), strict=True):
         np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(second.outcomes(), outcomes(rec))
     np.testing.assert_array_equal(second.progress_curve()[1], progress_curve(rec)[1])
 
 

@@ -188,8 +188,10 @@ def event_frames(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
 
 def outcomes(record: EpisodeRecord) -> np.ndarray:
     """[n] final outcome per robot: ``"success"``, ``"turnover"`` or ``"timeout"`` (see module doc)."""
-    success, turnover = event_frames(record)
-    T = record.n_frames
+    return _outcomes(*event_frames(record), record.n_frames)
+
+
+def _outcomes(success: np.ndarray, turnover: np.ndarray, T: int) -> np.ndarray:
     return np.where(success < T, "success", np.where(turnover < T, "turnover", "timeout"))
 
 
@@ -497,6 +499,10 @@ class EpisodeMetrics:
         """(success_frame [n], turnover_frame [n]) as :func:`event_frames`, ``T`` = frames so far where never."""
         T = self.frames
         return np.where(self.success < 0, T, self.success), np.where(self.turnover < 0, T, self.turnover)
+
+    def outcomes(self) -> np.ndarray:
+        """[n] outcome per robot so far, as :func:`outcomes`."""
+        return _outcomes(*self.event_frames(), self.frames)
 
     @property
     def t(self) -> np.ndarray:
