@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
 import torch
 
 from warpswarm.config import NavTrainConfig
@@ -135,3 +137,41 @@ def test_loco_window_must_divide_the_navigation_window():
     with pytest.raises(ValueError, match="must divide"):
         NavTrainConfig(sim_steps_per_opt_step=80, loco_sim_steps_per_opt_step=30, freeze_loco=False)
     NavTrainConfig(sim_steps_per_opt_step=8)  # a frozen locomotion policy has no locomotion window
+
+
+@pytest.mark.slow
+def test_training_scene_mix_runs_in_separate_worlds():
+    """``--scene training`` on MuJoCo-Warp (the GPU's engine, here on Warp's CPU): one world per environment, each
+    with its own scene; every robot's depth image at the spawn equals the one of the shared-world layout (the C
+    engine), so no robot sees another world's obstacles; one update trains."""
+    import dataclasses
+
+    import warp as wp
+
+    from warpswarm.camera import POLICY_CAMERA
+    from warpswarm.nav_train import TRAINING_SCENES, NavTrainer, build_scenes
+    from warpswarm.rollout import make_sensor
+    from warpswarm.sensor import DepthSensor
+    from warpswarm.world import SwarmWorld
+
+    scenes = build_scenes("training", 4)
+    assert [s.name for s in scenes] == list(TRAINING_SCENES)
+    cfg = NavTrainConfig(envs=4, robots_per_env=2, opt_steps=2, sim_steps_per_opt_step=8, scene="training")
+    cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, solver="mujoco_warp", constraint_solver="cg"))
+    trainer = NavTrainer(cfg, scenes, "cpu")
+    assert trainer.world.layout_kind == "worlds" and trainer.world.model.world_count == 4
+    shared = SwarmWorld(scenes, n_envs=4, robots_per_env=2, device="cpu", seed=cfg.seed)
+    assert shared.layout_kind == "shared"
+    np.testing.assert_allclose(trainer.world.spawn_xy, shared.spawn_xy)
+    depth = [wp.to_torch(make_sensor(w).render(w.state)).clone() for w in (trainer.world, shared)]
+    lay = trainer.world.layout
+    swapped = DepthSensor(trainer.world.model, lay.trunk_body, lay.robot_env, lay.robot_of_body,
+                          [s.static_primitives() for s in scenes[1:] + scenes[:1]], camera=POLICY_CAMERA,
+                          device="cpu", env_origin=lay.env_origin)
+    wrong = wp.to_torch(swapped.render(trainer.world.state))
+    assert ((wrong - depth[0]).abs().flatten(1).amax(1) > 0.05).any()  # the images depend on each world's scene
+    torch.testing.assert_close(depth[0], depth[1], atol=1e-4, rtol=0)
+    before = [p.detach().clone() for p in trainer.policy.parameters()]
+    m = trainer.train_step()
+    assert torch.isfinite(torch.tensor(m["loss/total"]))
+    assert any(not torch.equal(p, b) for p, b in zip(trainer.policy.parameters(), before))

@@ -94,6 +94,28 @@ def test_envs_are_laid_apart_and_do_not_interact():
     np.testing.assert_allclose(pos[2:, :2], pos[:2, :2], atol=1e-5)
 
 
+@pytest.mark.slow
+def test_separate_worlds_with_different_scenes_collide_only_with_their_own():
+    """MuJoCo-Warp worlds (here on Warp's CPU) may hold different scenes: the static shapes are padded to one list
+    per world, and a robot meets only its own world's obstacles. The same pose in both worlds: in front of the
+    gap scene's cube (its trunk 0.2 m inside it) and in the open in the cylinder field."""
+    from warpswarm.scenes import find_scene, load_scene
+
+    scenes = [load_scene(find_scene(name)) for name in ("gap_0.5", "cylinder_crossing")]
+    world = SwarmWorld(scenes, n_envs=2, robots_per_env=1, device="cpu", seed=0, backend="mujoco_warp",
+                       layout="worlds")
+    per_world = np.bincount(world.model.shape_world.numpy() + 1)[1:]
+    assert per_world[0] == per_world[1]  # 2 boxes + 21 cylinders each, real or parked
+    xy = np.array([[-1.2, 1.25], [-1.2, 1.25]])  # the cube spans x in [-1, 1], y in [0.25, 2.25]
+    world.reset_robots(np.arange(2), xy=xy, yaw=np.zeros(2))
+    for _ in range(30):
+        world.step()
+    pos = world.read_state().pos.numpy()
+    assert pos[0, 0] < -1.25  # pushed back out of the cube
+    np.testing.assert_allclose(pos[1, :2], xy[1], atol=0.05)  # nothing there in its own world
+    assert np.all(pos[:, 2] > 0.2)
+
+
 def test_bad_requests_fail_clearly():
     with pytest.raises(WorldError, match="one world only"):
         SwarmWorld(None, n_envs=2, robots_per_env=2, device="cpu", backend="mujoco_cpu", layout="worlds")

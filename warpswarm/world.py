@@ -6,8 +6,9 @@ obstacles; environments never interact. Two layouts:
 
 - ``"shared"``: every environment lives in one Newton world, laid out ``env_spacing`` apart along x. This is the
   only layout MuJoCo's C engine supports (``backend="mujoco_cpu"``), and it works on the GPU too.
-- ``"worlds"``: one Newton world per environment (MuJoCo-Warp batches them); GPU only. Every environment then
-  has the same static geometry.
+- ``"worlds"``: one Newton world per environment (MuJoCo-Warp batches them; the GPU's layout). Environments may
+  hold different scenes: MuJoCo-Warp needs the same geom types in the same order in every world, so each world's
+  boxes and cylinders are padded with tiny shapes parked under the ground to the largest count of any world.
 
 The same robot model, PD gains, contact parameters and timestep are used on both backends, so a policy trained on
 the GPU runs unchanged on the CPU path.
@@ -185,17 +186,42 @@ class RobotState:
     leg_qd: wp.array  # [n, 12] [rad/s]
 
 
-def _add_static_geometry(builder, scene, origin: np.ndarray, shape_cfg) -> None:
-    """Add a scene's static primitives to ``builder`` as world-attached shapes, offset by ``origin``."""
+PARKED_SHAPE_POS = (0.0, 0.0, -20.0)
+"""Where padding shapes sit (environment frame) [m]: under the ground, out of every depth ray and every robot's reach;
+static shapes never collide with each other or with the ground plane."""
+
+
+def _static_shape_counts(scene) -> tuple[int, int]:
+    """(boxes, cylinders) of a scene's static primitives."""
+    prims = scene.static_primitives()
+    return len(prims.box_centers), len(prims.cylinder_centers)
+
+
+def _add_static_geometry(builder, scene, origin: np.ndarray, shape_cfg, pad_to: tuple[int, int] | None = None) -> None:
+    """Add a scene's static primitives to ``builder`` as world-attached shapes, offset by ``origin``.
+
+    ``pad_to = (boxes, cylinders)`` appends tiny shapes parked at :data:`PARKED_SHAPE_POS` until the scene has that
+    many of each: MuJoCo-Warp's separate worlds need the same geom types at the same positions in every world (only
+    mesh counts may differ), so environments with different scenes are padded to a common shape list.
+    """
     prims = scene.static_primitives()
     o = np.asarray(origin, dtype=np.float64)
+    n_box, n_cyl = len(prims.box_centers), len(prims.cylinder_centers)
+    pad_box, pad_cyl = (0, 0) if pad_to is None else (pad_to[0] - n_box, pad_to[1] - n_cyl)
+    if pad_box < 0 or pad_cyl < 0:
+        raise ValueError(f"pad_to {pad_to} is below the scene's own ({n_box} boxes, {n_cyl} cylinders)")
+    parked = wp.transform(wp.vec3(*(np.asarray(PARKED_SHAPE_POS) + o)), wp.quat_identity())
     for c, q, h in zip(prims.box_centers, prims.box_quats, prims.box_half_extents, strict=True):
         xform = wp.transform(wp.vec3(*(c + o)), wp.quat(*q))
         builder.add_shape_box(body=-1, xform=xform, hx=float(h[0]), hy=float(h[1]), hz=float(h[2]), cfg=shape_cfg)
+    for _ in range(pad_box):
+        builder.add_shape_box(body=-1, xform=parked, hx=0.01, hy=0.01, hz=0.01, cfg=shape_cfg)
     for c, q, r, hh in zip(prims.cylinder_centers, prims.cylinder_quats, prims.cylinder_radii,
                            prims.cylinder_half_heights, strict=True):
         xform = wp.transform(wp.vec3(*(c + o)), wp.quat(*q))
         builder.add_shape_cylinder(body=-1, xform=xform, radius=float(r), half_height=float(hh), cfg=shape_cfg)
+    for _ in range(pad_cyl):
+        builder.add_shape_cylinder(body=-1, xform=parked, radius=0.01, half_height=0.01, cfg=shape_cfg)
     if len(prims.mesh_indices) > 0:
         import newton
 
@@ -293,8 +319,6 @@ class SwarmWorld:
             scenes = [scene] * n_envs
         if any(s is None for s in scenes) and any(s is not None for s in scenes):
             raise WorldError("mix of flat-ground (None) and scene environments is not supported")
-        if layout == "worlds" and len({id(s) for s in scenes}) > 1:
-            raise WorldError("layout='worlds' needs the same scene in every environment; use layout='shared'")
         for s in scenes:
             if s is not None and robots_per_env > s.max_robots:
                 raise WorldError(f"scene {s.name!r} can spawn at most {s.max_robots} robots, "
@@ -337,6 +361,11 @@ class SwarmWorld:
         static_cfg = newton.ModelBuilder.ShapeConfig(gap=contact_gap, mu=0.8)
         # the MJCF places the trunk at its own height; the spawn transform must not add it a second time
         mjcf_trunk_z = float(robot.joint_q[2])
+        pad_to = None
+        if layout == "worlds" and len({id(s) for s in scenes}) > 1:
+            # different scenes in separate MuJoCo-Warp worlds: one common static-shape list, padded per world
+            counts = np.array([_static_shape_counts(s) for s in scenes])
+            pad_to = (int(counts[:, 0].max()), int(counts[:, 1].max()))
         for e in range(n_envs):
             if layout == "worlds":
                 builder.begin_world()
@@ -347,7 +376,7 @@ class SwarmWorld:
                 builder.add_builder(robot, xform=wp.transform(wp.vec3(*pos), rot))
             if scenes[e] is not None:
                 _add_static_geometry(builder, scenes[e], env_origin[e] if layout == "shared" else np.zeros(3),
-                                     static_cfg)
+                                     static_cfg, pad_to=pad_to)
             if layout == "worlds":
                 builder.end_world()
         builder.add_ground_plane(cfg=static_cfg)
