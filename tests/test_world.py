@@ -95,13 +95,17 @@ def test_envs_are_laid_apart_and_do_not_interact():
 
 
 @pytest.mark.slow
-def test_separate_worlds_with_different_scenes_collide_only_with_their_own():
+@pytest.mark.parametrize("gap_world", [0, 1])
+def test_separate_worlds_with_different_scenes_collide_only_with_their_own(gap_world):
     """MuJoCo-Warp worlds (here on Warp's CPU) may hold different scenes: the static shapes are padded to one list
     per world, and a robot meets only its own world's obstacles. The same pose in both worlds: in front of the
-    gap scene's cube (its trunk 0.2 m inside it) and in the open in the cylinder field."""
+    gap scene's cube (its trunk 0.2 m inside it) and in the open in the cylinder field; the gap scene first (the
+    template world) and second."""
     from warpswarm.scenes import find_scene, load_scene
 
-    scenes = [load_scene(find_scene(name)) for name in ("gap_0.5", "cylinder_crossing")]
+    names = ["cylinder_crossing", "cylinder_crossing"]
+    names[gap_world] = "gap_0.5"
+    scenes = [load_scene(find_scene(name)) for name in names]
     world = SwarmWorld(scenes, n_envs=2, robots_per_env=1, device="cpu", seed=0, backend="mujoco_warp",
                        layout="worlds")
     per_world = np.bincount(world.model.shape_world.numpy() + 1)[1:]
@@ -111,8 +115,9 @@ def test_separate_worlds_with_different_scenes_collide_only_with_their_own():
     for _ in range(30):
         world.step()
     pos = world.read_state().pos.numpy()
-    assert pos[0, 0] < -1.25  # pushed back out of the cube
-    np.testing.assert_allclose(pos[1, :2], xy[1], atol=0.05)  # nothing there in its own world
+    open_world = 1 - gap_world
+    assert pos[gap_world, 0] < -1.25  # pushed back out of the cube
+    np.testing.assert_allclose(pos[open_world, :2], xy[open_world], atol=0.05)  # nothing there in its own world
     assert np.all(pos[:, 2] > 0.2)
 
 
