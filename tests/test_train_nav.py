@@ -44,6 +44,18 @@ def test_nav_cli_test_run_on_maze_with_256(tmp_path):
     assert (tmp_path / "nav-test" / "checkpoints" / "latest.pt").is_file()
 
 
+def test_nav_cli_test_run_of_the_training_mix_has_one_environment_per_scene(tmp_path):
+    import json
+
+    from warpswarm.nav_train import TRAINING_SCENES
+
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "training", "--n", "2", "--test",
+                          "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    config = json.loads((tmp_path / "nav-test" / "config.json").read_text())
+    assert config["envs"] == len(TRAINING_SCENES) and config["robots_per_env"] == 2
+
+
 def test_unknown_scene_fails_clearly(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "no_such_scene", "--test",
                           "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=300)

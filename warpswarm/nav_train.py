@@ -333,14 +333,16 @@ def main(argv=None) -> int:
     parser.add_argument("--n", type=int, default=None, help="robots per environment (alias of --robots-per-env)")
     parser.add_argument("--dump-params", default=None, help="write each rank's final policy weights to PATH.rank<r>.pt")
     parser.add_argument("--test", action="store_true",
-                        help="smoke run for CI: 1 environment of --n robots, 2 optimisation steps of 8 sim steps")
+                        help="smoke run for CI: 1 environment of --n robots (with --scene training one per training "
+                             "scene), 2 optimisation steps of 8 sim steps")
     args = parser.parse_args(argv)
     try:  # a setting out of range (NavTrainConfig.__post_init__) is a usage error, not a traceback
         cfg = config_from_namespace(NavTrainConfig, args)
         if args.n is not None:
             cfg = dataclasses.replace(cfg, robots_per_env=args.n)
         if args.test:
-            cfg = dataclasses.replace(cfg, envs=1, opt_steps=2,
+            test_envs = len(TRAINING_SCENES) if cfg.scene == "training" else 1
+            cfg = dataclasses.replace(cfg, envs=test_envs, opt_steps=2,
                                       sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
     except ValueError as e:
         parser.error(str(e))
