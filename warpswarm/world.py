@@ -201,7 +201,7 @@ def _add_static_geometry(builder, scene, origin: np.ndarray, shape_cfg, pad_to: 
     """Add a scene's static primitives to ``builder`` as world-attached shapes, offset by ``origin``.
 
     ``pad_to = (boxes, cylinders)`` appends tiny shapes parked at :data:`PARKED_SHAPE_POS` until the scene has that
-    many of each: MuJoCo-Warp's separate worlds need the same geom types at the same positions in every world (only
+    many of each: MuJoCo-Warp's separate worlds need the same geom types in the same order in every world (only
     mesh counts may differ), so environments with different scenes are padded to a common shape list.
     """
     prims = scene.static_primitives()
