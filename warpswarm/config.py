@@ -104,6 +104,10 @@ class SimConfig:
             if getattr(self, name) is not None:
                 _check_positive(self, name)
 
+    def cpu_engine(self) -> str:
+        """The engine these settings run on a CPU device, as the trainers' CPU notice names it."""
+        return "MuJoCo-Warp on Warp's CPU" if self.solver == "mujoco_warp" else "MuJoCo's C engine"
+
     def world_kwargs(self) -> dict:
         """Keyword arguments of :class:`warpswarm.world.SwarmWorld` taken from these settings."""
         return {

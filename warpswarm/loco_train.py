@@ -552,7 +552,7 @@ def main(argv=None) -> int:
     device = resolve_device(cfg.sim.device)
     if device == "cpu":
         torch.set_num_threads(1)  # 2-core machines: one torch thread leaves the other core to MuJoCo
-        print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine)", file=sys.stderr)
+        print(f"warpswarm: no GPU in use, training on the CPU ({cfg.sim.cpu_engine()})", file=sys.stderr)
     run = RunDir.create(args.runs_root, cfg.run_name, cfg, resume=args.resume, force=args.force or args.test)
     seed_everything(cfg.seed)
     trainer = setup_or_discard(run, args.resume, lambda: LocoTrainer(cfg, device), (WorldError,))

@@ -356,8 +356,8 @@ def main(argv=None) -> int:
     if device == "cpu":
         torch.set_num_threads(1)
         if rank == 0:
-            engine = "MuJoCo-Warp on Warp's CPU" if cfg.sim.solver == "mujoco_warp" else "MuJoCo's C engine"
-            print(f"warpswarm: no GPU in use, training on the CPU ({engine}); use a small --n", file=sys.stderr)
+            print(f"warpswarm: no GPU in use, training on the CPU ({cfg.sim.cpu_engine()}); use a small --n",
+                  file=sys.stderr)
     try:
         all_scenes = build_scenes(cfg.scene, cfg.envs)
         for s in all_scenes:

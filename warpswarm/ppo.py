@@ -777,7 +777,8 @@ def main(argv=None) -> int:
     device = resolve_device(cfg.sim.device)
     if device == "cpu":
         torch.set_num_threads(1)
-        print("warpswarm: no GPU in use, training on the CPU (MuJoCo's C engine); use a small --n", file=sys.stderr)
+        print(f"warpswarm: no GPU in use, training on the CPU ({cfg.sim.cpu_engine()}); use a small --n",
+              file=sys.stderr)
     try:
         scenes = build_scenes(cfg.scene, cfg.envs)
         for s in scenes:
