@@ -362,10 +362,10 @@ class SwarmWorld:
         # the MJCF places the trunk at its own height; the spawn transform must not add it a second time
         mjcf_trunk_z = float(robot.joint_q[2])
         pad_to = None
-        if layout == "worlds" and len({id(s) for s in scenes}) > 1:
-            # different scenes in separate MuJoCo-Warp worlds: one common static-shape list, padded per world
-            counts = np.array([_static_shape_counts(s) for s in scenes])
-            pad_to = (int(counts[:, 0].max()), int(counts[:, 1].max()))
+        if layout == "worlds" and scenes[0] is not None:
+            # separate MuJoCo-Warp worlds share one static-shape list: each world padded to the largest counts
+            # (nothing to pad where every world holds the same scene)
+            pad_to = tuple(int(c) for c in np.array([_static_shape_counts(s) for s in scenes]).max(axis=0))
         for e in range(n_envs):
             if layout == "worlds":
                 builder.begin_world()
