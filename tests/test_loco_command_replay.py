@@ -1,0 +1,54 @@
+# SPDX-License-Identifier: Apache-2.0
+"""benchmarks/loco_command_replay.py: recorded commands drive lone robots, and falls are counted with their time."""
+
+import numpy as np
+import torch
+from scriptload import load_script
+
+
+def _commands(frames: int, n: int, vx: float) -> dict:
+    vel = np.zeros((frames, n, 2), dtype=np.float32)
+    vel[..., 0] = vx
+    zeros = np.zeros((frames, n), dtype=np.float32)
+    return {"vel_yaw": vel, "yaw_rate": zeros, "rel_heading": zeros.copy()}
+
+
+def test_a_replayed_forward_command_walks_the_committed_policy_and_a_collapsing_policy_falls(tmp_path):
+    from warpswarm.policies import LocoPolicy
+    from warpswarm.world import CONTROL_DT
+
+    mod = load_script("benchmarks/loco_command_replay.py")
+    frames = int(round(2.0 / CONTROL_DT))
+    walked = mod.replay(_commands(frames, 2, 0.8), "default", seed=0, substeps=4, progress=False)
+    assert walked["falls"] == 0 and (walked["fell_at_s"] < 0).all()
+    assert (walked["net_distance_m"] > 0.6).all()  # 0.8 m/s for 2 s from standing
+
+    policy = LocoPolicy()
+    with torch.no_grad():  # every joint driven 2.5 rad off the stance pose: the robots collapse
+        last = [m for m in policy.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.fill_(2.5)
+    ckpt = tmp_path / "collapse.pt"
+    torch.save({"models": {"loco": policy.state_dict()}}, ckpt)
+    fell = mod.replay(_commands(frames, 2, 0.8), str(ckpt), seed=0, substeps=4, progress=False)
+    assert fell["falls"] == 2 and ((fell["fell_at_s"] > 0) & (fell["fell_at_s"] <= 2.0)).all()
+
+
+def test_command_statistics_cover_the_masked_samples_only():
+    mod = load_script("benchmarks/loco_command_replay.py")
+    cmds = _commands(4, 2, 1.0)
+    cmds["vel_yaw"][:, 1, 0] = 0.5  # robot 1 slower
+    cmds["yaw_rate"][:, 1] = -0.3
+    mask = np.zeros((4, 2), dtype=bool)
+    mask[:, 1] = True
+    stats = mod.command_stats(cmds, mask)
+    assert stats["samples"] == 4
+    assert stats["speed_mps"]["mean"] == 0.5 and stats["abs_yaw_rate_radps"]["mean"] == 0.3
+    assert stats["command_change_mps2"]["p95"] == 0.0  # constant commands
+    assert mod.command_stats(cmds, np.zeros((4, 2), dtype=bool))["speed_mps"] is None
+
+
+def test_a_missing_checkpoint_stops_before_recording(tmp_path, capsys):
+    mod = load_script("benchmarks/loco_command_replay.py")
+    assert mod.main(["--loco", str(tmp_path / "missing.pt"), "--no-progress"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
