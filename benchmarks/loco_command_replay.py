@@ -27,9 +27,10 @@ MAX_REPLAY_SPEED = 1.5
 
 
 def record_commands(scene_name: str, n: int, seconds: float, *, nav: str, loco: str, seed: int, substeps: int,
-                    device: str = "cpu", progress: bool = True) -> dict:
+                    device: str = "cpu", progress: bool = True, max_speed: float | None = None) -> dict:
     """Run ``nav`` + ``loco`` in the scene for ``seconds`` and return the per-frame commands ([frames, n, ...]
-    arrays) and which robots turned over in the scene (and when)."""
+    arrays) and which robots turned over in the scene (and when). ``max_speed``: every robot's maximum speed
+    [m/s] (default the scene's target speed, as ``train/eval.py``)."""
     import numpy as np
     from tqdm import tqdm
 
@@ -42,7 +43,7 @@ def record_commands(scene_name: str, n: int, seconds: float, *, nav: str, loco: 
     if n > scene.max_robots:
         raise SystemExit(f"scene {scene.name!r} can spawn at most {scene.max_robots} robots, asked for {n}")
     world = SwarmWorld(scene, robots_per_env=n, device=device, seed=seed, substeps=substeps)
-    driver = PolicyDriver.from_checkpoints(world, nav=nav, loco=loco, seed=seed)
+    driver = PolicyDriver.from_checkpoints(world, nav=nav, loco=loco, seed=seed, max_speed=max_speed)
     frames = int(round(seconds / CONTROL_DT))
     vel, yaw_rate, rel_heading = [], [], []
     turned = np.full(n, -1.0)
@@ -142,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=20.0, help="recorded and replayed time [s]")
     p.add_argument("--nav", default="default", help="navigation checkpoint that gives the commands")
     p.add_argument("--record-loco", default="default", help="locomotion checkpoint walking the recording")
+    p.add_argument("--max-speed", type=float, help="every robot's maximum speed in the recording [m/s] (default: "
+                   "the scene's target speed)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--substeps", type=int, default=4)
     p.add_argument("--device", default="cpu")
@@ -150,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.seconds <= 0 or a.n < 1:
         p.error("need --seconds > 0 and --n >= 1")
+    if a.max_speed is not None and not 0 < a.max_speed <= MAX_REPLAY_SPEED:
+        p.error(f"--max-speed must lie in (0, {MAX_REPLAY_SPEED:g}] m/s (the replay's spacing assumes it)")
     try:
         from warpswarm.checkpoints import load_loco_policy, load_nav_policy
 
@@ -160,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cmds = record_commands(a.scene, a.n, a.seconds, nav=a.nav, loco=a.record_loco, seed=a.seed,
-                           substeps=a.substeps, device=a.device, progress=not a.no_progress)
+                           substeps=a.substeps, device=a.device, progress=not a.no_progress, max_speed=a.max_speed)
     frames = cmds["yaw_rate"].shape[0]
     in_scene = int((cmds["turned_over_at_s"] >= 0).sum())
     print(f"recorded {a.scene} x{a.n}, {a.seconds:g} s under {a.record_loco}: {in_scene} turned over in the scene")
