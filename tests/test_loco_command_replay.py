@@ -2,7 +2,6 @@
 """benchmarks/loco_command_replay.py: recorded commands drive lone robots, and falls are counted with their time."""
 
 import numpy as np
-import torch
 from scriptload import load_script
 
 
@@ -13,8 +12,8 @@ def _commands(frames: int, n: int, vx: float) -> dict:
     return {"vel_yaw": vel, "yaw_rate": zeros, "rel_heading": zeros.copy()}
 
 
-def test_a_replayed_forward_command_walks_the_committed_policy_and_a_collapsing_policy_falls(tmp_path):
-    from warpswarm.policies import LocoPolicy
+def test_a_replayed_forward_command_walks_the_committed_policy_and_a_collapsing_policy_falls(
+        collapsing_loco_checkpoint):
     from warpswarm.world import CONTROL_DT
 
     mod = load_script("benchmarks/loco_command_replay.py")
@@ -23,14 +22,7 @@ def test_a_replayed_forward_command_walks_the_committed_policy_and_a_collapsing_
     assert walked["falls"] == 0 and (walked["fell_at_s"] < 0).all()
     assert (walked["net_distance_m"] > 0.6).all()  # 0.8 m/s for 2 s from standing
 
-    policy = LocoPolicy()
-    with torch.no_grad():  # every joint driven 2.5 rad off the stance pose: the robots collapse
-        last = [m for m in policy.modules() if isinstance(m, torch.nn.Linear)][-1]
-        last.weight.zero_()
-        last.bias.fill_(2.5)
-    ckpt = tmp_path / "collapse.pt"
-    torch.save({"models": {"loco": policy.state_dict()}}, ckpt)
-    fell = mod.replay(_commands(frames, 2, 0.8), str(ckpt), seed=0, substeps=4, progress=False)
+    fell = mod.replay(_commands(frames, 2, 0.8), collapsing_loco_checkpoint, seed=0, substeps=4, progress=False)
     assert fell["falls"] == 2 and ((fell["fell_at_s"] > 0) & (fell["fell_at_s"] <= 2.0)).all()
 
 
