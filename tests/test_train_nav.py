@@ -187,28 +187,3 @@ def test_training_scene_mix_runs_in_separate_worlds():
     m = trainer.train_step()
     assert torch.isfinite(torch.tensor(m["loss/total"]))
     assert any(not torch.equal(p, b) for p, b in zip(trainer.policy.parameters(), before))
-
-
-def test_lr_warmup_ramps_linearly_then_anneals_to_the_floor():
-    from warpswarm.nav_train import nav_lr_scheduler
-
-    def lrs(cfg):
-        p = torch.nn.Parameter(torch.zeros(1))
-        opt = torch.optim.AdamW([p], lr=cfg.lr)
-        sched = nav_lr_scheduler(opt, cfg)
-        out = []
-        for _ in range(cfg.opt_steps + 1):
-            out.append(sched.get_last_lr()[0])
-            opt.step()
-            sched.step()
-        return np.array(out), sched
-
-    warm, _ = lrs(NavTrainConfig(opt_steps=20, lr=1e-3, lr_min=1e-5, lr_warmup=5))
-    np.testing.assert_allclose(warm[:6], 1e-3 * np.array([0.2, 0.36, 0.52, 0.68, 0.84, 1.0]), rtol=1e-6)
-    assert np.all(np.diff(warm[5:]) < 0) and warm[20] == pytest.approx(1e-5)
-    plain, sched = lrs(NavTrainConfig(opt_steps=20, lr=1e-3, lr_min=1e-5))
-    assert isinstance(sched, torch.optim.lr_scheduler.CosineAnnealingLR)  # what checkpoints before it hold
-    assert plain[0] == pytest.approx(1e-3) and plain[20] == pytest.approx(1e-5)
-    for bad in (-1, 20):
-        with pytest.raises(ValueError, match="lr_warmup"):
-            NavTrainConfig(opt_steps=20, lr_warmup=bad)

@@ -160,11 +160,6 @@ class NavTrainConfig:
     """AdamW learning rate at step 0 [-]."""
     lr_min: float = 1e-5
     """Cosine annealing floor reached at the last step [-]."""
-    lr_warmup: int = 0
-    """Updates of linear learning-rate warm-up (from ``lr / lr_warmup`` to ``lr``) before the cosine annealing over
-    the remaining updates [-]; 0: none, as Supp. Table 1. From a fresh network the paper's 1e-3 blows up the depth
-    branch's features within ~10 updates and saturates the GRU (a constant output, whatever the robot sees: the
-    standstill of README, Navigation, session 33); 1e-4 did not."""
     betas: tuple[float, float] = (0.5, 0.95)
     """AdamW (beta1, beta2) [-]."""
     weight_decay: float = 0.01
@@ -217,8 +212,6 @@ class NavTrainConfig:
             raise ValueError(f"betas must lie in [0, 1), got {self.betas}")
         if self.lr_min > self.lr:
             raise ValueError(f"lr_min ({self.lr_min}) must not exceed lr ({self.lr})")
-        if not 0 <= self.lr_warmup < self.opt_steps:
-            raise ValueError(f"lr_warmup ({self.lr_warmup}) must lie in [0, opt_steps = {self.opt_steps})")
         ratio = self.sim.control_hz / self.policy_hz
         if abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f"policy_hz ({self.policy_hz}) must divide sim.control_hz ({self.sim.control_hz})")

@@ -27,19 +27,6 @@ GRAD_CLIP = 1.0
 """Global gradient-norm clip before each AdamW step."""
 
 
-def nav_lr_scheduler(optimizer, cfg: NavTrainConfig):
-    """Cosine annealing from ``cfg.lr`` to ``cfg.lr_min`` over the run (Supp. Table 1), after ``cfg.lr_warmup``
-    updates of linear warm-up when that is set (the plain cosine schedule otherwise, so older checkpoints resume)."""
-    cosine = torch.optim.lr_scheduler.CosineAnnealingLR
-    if cfg.lr_warmup == 0:
-        return cosine(optimizer, T_max=cfg.opt_steps, eta_min=cfg.lr_min)
-    warm = torch.optim.lr_scheduler.LinearLR(optimizer, start_factor=1.0 / cfg.lr_warmup, end_factor=1.0,
-                                             total_iters=cfg.lr_warmup)
-    return torch.optim.lr_scheduler.SequentialLR(
-        optimizer, [warm, cosine(optimizer, T_max=cfg.opt_steps - cfg.lr_warmup, eta_min=cfg.lr_min)],
-        milestones=[cfg.lr_warmup])
-
-
 def scene_obstacles_xy(scene) -> tuple[np.ndarray, np.ndarray]:
     """A scene's static geometry in the xy plane for the proximity kernels: vertical cylinders (cx, cy, r) and
     boxes (cx, cy, yaw, half_x, half_y). Mesh obstacles are approximated by their bounding boxes."""
@@ -123,7 +110,8 @@ class NavTrainer:
         self.policy = NavPolicy().to(self.device)
         self.optimizer = torch.optim.AdamW(self.policy.parameters(), lr=cfg.lr, betas=cfg.betas,
                                            weight_decay=cfg.weight_decay)
-        self.scheduler = nav_lr_scheduler(self.optimizer, cfg)
+        self.scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(self.optimizer, T_max=cfg.opt_steps,
+                                                                    eta_min=cfg.lr_min)
         from warpswarm.rollout import make_sensor
 
         self.driver = PolicyDriver(self.world, loco=loco, nav=self.policy, seed=cfg.seed,
@@ -354,7 +342,7 @@ def main(argv=None) -> int:
             cfg = dataclasses.replace(cfg, robots_per_env=args.n)
         if args.test:
             test_envs = len(TRAINING_SCENES) if cfg.scene == "training" else 1
-            cfg = dataclasses.replace(cfg, envs=test_envs, opt_steps=2, lr_warmup=min(cfg.lr_warmup, 1),
+            cfg = dataclasses.replace(cfg, envs=test_envs, opt_steps=2,
                                       sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
     except ValueError as e:
         parser.error(str(e))
