@@ -40,8 +40,6 @@ def record_commands(scene_name: str, n: int, seconds: float, *, nav: str, loco: 
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
     scene = load_scene(find_scene(scene_name))
-    if n > scene.max_robots:
-        raise SystemExit(f"scene {scene.name!r} can spawn at most {scene.max_robots} robots, asked for {n}")
     world = SwarmWorld(scene, robots_per_env=n, device=device, seed=seed, substeps=substeps)
     driver = PolicyDriver.from_checkpoints(world, nav=nav, loco=loco, seed=seed, max_speed=max_speed)
     frames = int(round(seconds / CONTROL_DT))
@@ -155,13 +153,18 @@ def main(argv: list[str] | None = None) -> int:
         p.error("need --seconds > 0 and --n >= 1")
     if a.max_speed is not None and not 0 < a.max_speed <= MAX_REPLAY_SPEED:
         p.error(f"--max-speed must lie in (0, {MAX_REPLAY_SPEED:g}] m/s (the replay's spacing assumes it)")
+    from warpswarm.scenes import SceneError, find_scene, load_scene
+
     try:
         from warpswarm.checkpoints import load_loco_policy, load_nav_policy
 
         for ckpt in (*a.loco, a.record_loco):
             load_loco_policy(ckpt)  # a missing file stops here, before minutes of recording
         load_nav_policy(a.nav)
-    except (CheckpointNotFoundError, FileNotFoundError) as e:
+        scene = load_scene(find_scene(a.scene))
+        if a.n > scene.max_robots:
+            raise SceneError(f"scene {scene.name!r} can spawn at most {scene.max_robots} robots, asked for {a.n}")
+    except (CheckpointNotFoundError, FileNotFoundError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cmds = record_commands(a.scene, a.n, a.seconds, nav=a.nav, loco=a.record_loco, seed=a.seed,

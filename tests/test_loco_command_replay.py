@@ -40,7 +40,11 @@ def test_command_statistics_cover_the_masked_samples_only():
     assert mod.command_stats(cmds, np.zeros((4, 2), dtype=bool))["speed_mps"] is None
 
 
-def test_a_missing_checkpoint_stops_before_recording(tmp_path, capsys):
+def test_bad_input_stops_before_recording(tmp_path, capsys):
     mod = load_script("benchmarks/loco_command_replay.py")
     assert mod.main(["--loco", str(tmp_path / "missing.pt"), "--no-progress"]) == 2
     assert "no checkpoint" in capsys.readouterr().err
+    assert mod.main(["--loco", "default", "--scene", "no_such_scene", "--no-progress"]) == 2
+    assert "no_such_scene" in capsys.readouterr().err
+    assert mod.main(["--loco", "default", "--scene", "gap_0.5", "--n", "50", "--no-progress"]) == 2
+    assert "at most" in capsys.readouterr().err
