@@ -15,7 +15,6 @@ frames and over the second before each fall).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -190,12 +189,10 @@ def main(argv: list[str] | None = None) -> int:
                                    "commands_before_falls": command_stats(cmds, before)}
         print(f"{ckpt}: {out['falls']} of {a.n} fall alone under the recorded commands ({out['wall_s']} s)")
     if a.json:
-        path = Path(a.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(json.dumps(result, indent=1))
-        tmp.replace(path)
-        print(f"wrote {path}")
+        from warpswarm.evaluate import write_json_atomic
+
+        write_json_atomic(result, a.json)
+        print(f"wrote {a.json}")
     return 0
 
 

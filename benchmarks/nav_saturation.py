@@ -17,7 +17,6 @@ of README, Navigation, session 33).
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 from pathlib import Path
@@ -71,11 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label}: depth features {r['depth_features']:.3g}, GRU saturated {r['gru_saturated']:.0%}, "
               f"output spread {r['output_spread']:.3g}")
     if a.json:
-        path = Path(a.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(json.dumps(results, indent=1))
-        tmp.replace(path)
+        from warpswarm.evaluate import write_json_atomic
+
+        write_json_atomic(results, a.json)
     return 0
 
 
