@@ -31,11 +31,11 @@ def probe(policy, *, samples: int = SAMPLES, steps: int = STEPS, seed: int = 0) 
     """The three figures of the module doc for one :class:`warpswarm.policies.NavPolicy`."""
     import torch
 
-    from warpswarm.camera import NORMALIZE_FAR, NORMALIZE_NEAR
+    from warpswarm.camera import NORMALIZE_FAR, NORMALIZE_NEAR, normalize_depth
 
     gen = torch.Generator().manual_seed(seed)
     depth_m = NORMALIZE_NEAR + (NORMALIZE_FAR - NORMALIZE_NEAR) * torch.rand(samples, 1, 12, 16, generator=gen)
-    depth = 3.0 / depth_m - 0.6  # warpswarm.camera.normalize_depth's formula
+    depth = torch.from_numpy(normalize_depth(depth_m.numpy()))
     obs = torch.randn(samples, policy.obs_proj.in_features, generator=gen)
     policy = policy.eval()
     with torch.no_grad():
