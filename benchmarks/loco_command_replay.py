@@ -25,9 +25,9 @@ MAX_REPLAY_SPEED = 1.5
 """Fastest command the navigation policy gives [m/s] (Supp. Table 1's top maximum speed): sets the spacing."""
 
 
-def record_commands(scene_name: str, n: int, seconds: float, *, nav: str, loco: str, seed: int, substeps: int,
+def record_commands(scene, n: int, seconds: float, *, nav: str, loco: str, seed: int, substeps: int,
                     device: str = "cpu", progress: bool = True, max_speed: float | None = None) -> dict:
-    """Run ``nav`` + ``loco`` in the scene for ``seconds`` and return the per-frame commands ([frames, n, ...]
+    """Run ``nav`` + ``loco`` in ``scene`` (a loaded :class:`warpswarm.scenes.Scene`) for ``seconds`` and return the per-frame commands ([frames, n, ...]
     arrays) and which robots turned over in the scene (and when). ``max_speed``: every robot's maximum speed
     [m/s] (default the scene's target speed, as ``train/eval.py``)."""
     import numpy as np
@@ -35,16 +35,14 @@ def record_commands(scene_name: str, n: int, seconds: float, *, nav: str, loco: 
 
     from warpswarm.policies import wrap_angle
     from warpswarm.rollout import PolicyDriver
-    from warpswarm.scenes import find_scene, load_scene
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
-    scene = load_scene(find_scene(scene_name))
     world = SwarmWorld(scene, robots_per_env=n, device=device, seed=seed, substeps=substeps)
     driver = PolicyDriver.from_checkpoints(world, nav=nav, loco=loco, seed=seed, max_speed=max_speed)
     frames = int(round(seconds / CONTROL_DT))
     vel, yaw_rate, rel_heading = [], [], []
     turned = np.full(n, -1.0)
-    for k in tqdm(range(frames), desc=f"recording {scene_name} x{n}", unit="frame", disable=not progress):
+    for k in tqdm(range(frames), desc=f"recording {scene.name} x{n}", unit="frame", disable=not progress):
         driver.act()
         vel.append(driver.cmd_vel_yaw.cpu().numpy().copy())
         yaw_rate.append(driver.cmd_yaw_rate.cpu().numpy().copy())
@@ -58,51 +56,38 @@ def record_commands(scene_name: str, n: int, seconds: float, *, nav: str, loco: 
 
 def replay(commands: dict, loco: str, *, seed: int, substeps: int, device: str = "cpu",
            progress: bool = True) -> dict:
-    """Replay each recorded robot's commands to a lone robot under ``loco``; returns the falls, each robot's fall
-    time (-1: none) and its net distance from where it started [m] (a fallen robot's from where it was reset)."""
+    """Replay each recorded robot's commands to a lone robot under ``loco`` (through
+    :meth:`warpswarm.rollout.PolicyDriver.locomotion_step`, as every rollout walks); returns the falls, each robot's
+    fall time (-1: none) and its net distance from where it started [m] (a fallen robot's from where it was reset)."""
     import numpy as np
     import torch
-    import warp as wp
     from tqdm import tqdm
 
-    from warpswarm.checkpoints import load_loco_policy
-    from warpswarm.gait import TrotGait
-    from warpswarm.policies import loco_observation
-    from warpswarm.rollout import foot_positions, robot_tensors
+    from warpswarm.rollout import PolicyDriver, foot_positions
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
     frames, n = commands["yaw_rate"].shape
     seconds = frames * CONTROL_DT
-    policy = load_loco_policy(loco)
-    tdev = torch.device(wp.device_to_torch(device))
-    policy = policy.to(tdev).eval()
     # two robots walking straight at each other at full speed for the whole replay never meet
     spacing = 2.0 * MAX_REPLAY_SPEED * seconds + 2.0
     world = SwarmWorld(None, robots_per_env=n, device=device, grid_spacing=spacing, seed=seed, substeps=substeps)
-    r = robot_tensors(world)
-    gen = torch.Generator(device="cpu")
-    gen.manual_seed(seed)
-    gait = TrotGait(n, device=tdev, generator=gen if tdev.type == "cpu" else None)
-    gait.reset(random_phase=True, foot_pos=foot_positions(world))
+    driver = PolicyDriver.from_checkpoints(world, loco=loco, seed=seed)
+    driver.gait.reset(random_phase=True, foot_pos=foot_positions(world))
+    r = driver.robot
     fell_at = np.full(n, -1.0)
     start_xy = r.pos[:, :2].cpu().numpy().copy()
     t0 = time.perf_counter()
     for k in tqdm(range(frames), desc=f"replaying under {Path(loco).name}", unit="frame", disable=not progress):
-        cmd_v = torch.as_tensor(commands["vel_yaw"][k], device=tdev)
-        cmd_w = torch.as_tensor(commands["yaw_rate"][k], device=tdev)
-        rel = torch.as_tensor(commands["rel_heading"][k], device=tdev)
-        with torch.no_grad():
-            obs = loco_observation(gait.phase, cmd_v, cmd_w, rel, r.ang_vel_body, r.rpy[:, :2], r.leg_q, r.leg_qd)
-            q_target = policy.joint_targets(policy(obs))
-        world.set_leg_targets(wp.from_torch(q_target.contiguous()))
+        driver.cmd_vel_yaw = torch.as_tensor(commands["vel_yaw"][k], device=driver.device)
+        driver.cmd_yaw_rate = torch.as_tensor(commands["yaw_rate"][k], device=driver.device)
+        driver.cmd_heading = r.yaw + torch.as_tensor(commands["rel_heading"][k], device=driver.device)
+        driver.locomotion_step()
         world.step()
-        gait.advance(CONTROL_DT, cmd_v.norm(dim=-1))
         over = world.turned_over() & (fell_at < 0)
         if over.any():
             fell_at[over] = (k + 1) * CONTROL_DT
-            ids = np.flatnonzero(over)
-            world.reset_robots(ids)  # back on its feet, no longer counted
-            gait.reset(torch.as_tensor(ids, device=tdev))
+            world.reset_robots(np.flatnonzero(over))  # back on its feet, no longer counted
+            driver.reset(over)
     net = np.linalg.norm(r.pos[:, :2].cpu().numpy() - start_xy, axis=-1)
     return {"falls": int((fell_at >= 0).sum()), "fell_at_s": fell_at, "net_distance_m": net,
             "wall_s": round(time.perf_counter() - t0, 1)}
@@ -166,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     except (CheckpointNotFoundError, FileNotFoundError, SceneError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    cmds = record_commands(a.scene, a.n, a.seconds, nav=a.nav, loco=a.record_loco, seed=a.seed,
+    cmds = record_commands(scene, a.n, a.seconds, nav=a.nav, loco=a.record_loco, seed=a.seed,
                            substeps=a.substeps, device=a.device, progress=not a.no_progress, max_speed=a.max_speed)
     frames = cmds["yaw_rate"].shape[0]
     in_scene = int((cmds["turned_over_at_s"] >= 0).sum())
