@@ -131,6 +131,14 @@ class NavTrainer:
         obstacles = [scene_obstacles_xy(s) for s in scenes]
         self.surrogate.set_obstacles(cylinders=[o[0] for o in obstacles], boxes=[o[1] for o in obstacles])
         self.registry = navigation_loss_registry(cfg.loss)
+        self.guide = None
+        if cfg.target_guidance == "geodesic":
+            from warpswarm.guidance import GeodesicGuide
+
+            self.guide = GeodesicGuide(scenes, cfg.robots_per_env, self.device)
+            self.guide.set_groups(self.world.group)
+            self._goal_xy = wp.to_torch(self.world.goal_xy_wp)
+        self.guided_share = 0.0
         self.delay = torch.zeros(n, dtype=torch.int32, device=self.device)
         self.alpha = torch.zeros(n, device=self.device)
         self.draw_robot_parameters(torch.arange(n))
@@ -154,9 +162,17 @@ class NavTrainer:
         positions = [drv.robot.pos.clone()]
         cmds, headings, targets = [], [], []
         drv.hidden = drv.hidden.detach()
+        if self.guide is not None:
+            self.guide.set_groups(world.group)  # resets may have changed a robot's spawn group
+        guided = torch.zeros((), device=self.device)
         for c in range(self.control_steps):
             depth, obs = drv.nav_inputs()
-            targets.append(torch.cat([drv.target_velocity(), torch.zeros(self.n, 1, device=self.device)], dim=-1))
+            target = drv.target_velocity()
+            if self.guide is not None:  # the losses' target only; obs keeps the straight one
+                guided_target = self.guide.target_velocity(drv.robot.pos[:, :2], target, self._goal_xy)
+                guided = guided + (guided_target - target).abs().amax(dim=-1).gt(1e-6).float().mean()
+                target = guided_target
+            targets.append(torch.cat([target, torch.zeros(self.n, 1, device=self.device)], dim=-1))
             out, drv.hidden = self.policy(depth, obs, drv.hidden)
             cmd = nav_command(out, drv.robot.yaw, drv.max_speed, max_yaw_rate=self.cfg.max_yaw_rate,
                               max_heading_offset=self.cfg.max_heading_offset)
@@ -176,6 +192,7 @@ class NavTrainer:
                     self.joint.after_step()
                 self.sim_time += CONTROL_DT
                 positions.append(drv.robot.pos.clone())
+        self.guided_share = float(guided) / self.control_steps  # one host sync per window
         window = {"positions": torch.stack(positions), "targets": torch.stack(targets)}
         return torch.stack(cmds), torch.stack(headings), window
 
@@ -235,6 +252,8 @@ class NavTrainer:
             "grad_norm": float(grad_norm),
             "lr": self.scheduler.get_last_lr()[0],
         })
+        if self.guide is not None:
+            metrics["rate/guided_target"] = self.guided_share
         if self.joint is not None:
             metrics.update(self.joint.pop_metrics())
         return metrics
