@@ -92,3 +92,17 @@ def test_trainer_guides_the_loss_target_only():
     torch.testing.assert_close(obs, again)
     m = trainer.train_step()
     assert 0.0 < m["rate/guided_target"] <= 1.0 and np.isfinite(m["loss/total"])
+
+
+def test_cli_draws_the_guided_targets_and_rejects_an_unknown_scene(tmp_path, capsys):
+    from warpswarm.guidance import main
+
+    out = tmp_path / "guide.png"
+    assert main(["--scene", "circular_fence", "--n", "24", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    printed = capsys.readouterr().out
+    guided = int(printed.split(" of ")[0])
+    assert 0 < guided < 24
+    bad = tmp_path / "bad.png"
+    assert main(["--scene", "no_such_scene", "--out", str(bad)]) == 2
+    assert not bad.exists() and "unknown scene" in capsys.readouterr().err

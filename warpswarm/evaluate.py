@@ -420,8 +420,10 @@ def plot_evaluation(result: dict, path: str | Path) -> None:
 
     cfg = result["config"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-    for e, tr in enumerate(result["traces"]):
-        label = f"seed {e}"
+    traces = result["traces"]
+    for e, tr in enumerate(traces):
+        # the episodes of one evaluation share its --seed; name it (an index alone read as the seed)
+        label = f"seed {cfg.get('seed', 0)}" + (f", episode {e}" if len(traces) > 1 else "")
         axes[0].plot(tr["t"], 100.0 * tr["share"], label=label)
         axes[1].plot(tr["t"], tr["min_robot"], label=label)
         axes[2].plot(tr["t"], tr["min_obstacle"], label=label)

@@ -212,3 +212,44 @@ class GeodesicGuide:
         d = self.directions[f, i, j]
         guided = on & line_blocked & (torch.linalg.vector_norm(d, dim=-1) > 0.5) & (speed > 1e-6)
         return torch.where(guided.unsqueeze(-1), d * speed.unsqueeze(-1), straight)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m warpswarm.guidance --scene NAME [--n N] --out PNG``: draw where the guided target differs."""
+    import argparse
+    import sys
+
+    from warpswarm.scenes import find_scene
+    from warpswarm.scenes.plot import plot_scene
+    from warpswarm.scenes.schema import SceneError
+    from warpswarm.scenes.usd import load_scene
+
+    parser = argparse.ArgumentParser(prog="python -m warpswarm.guidance", description=main.__doc__)
+    parser.add_argument("--scene", required=True, help="scene name or .usda path")
+    parser.add_argument("--n", type=int, default=None, help="robots to spawn (default: the scene's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", required=True, help="PNG to write")
+    args = parser.parse_args(argv)
+    try:
+        scene = load_scene(find_scene(args.scene))
+        n = args.n or scene.default_robots
+        scene.validate(n)
+    except (SceneError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    episode = scene.sample_episode(n, np.random.default_rng(args.seed))
+    guide = GeodesicGuide([scene], n, "cpu")
+    guide.set_groups(episode.group)
+    xy = torch.tensor(np.array(episode.spawn_xy), dtype=torch.float32)
+    straight = torch.tensor(np.array(episode.target_direction(episode.spawn_xy)), dtype=torch.float32)
+    tv = guide.target_velocity(xy, straight, torch.tensor(np.array(episode.goal_xy), dtype=torch.float32))
+    moved = (tv - straight).abs().amax(dim=-1) > 1e-6
+    plot_scene(scene, args.out, episode, arrows=(xy[moved].numpy(), tv[moved].numpy(),
+                                                 f"guided loss target ({int(moved.sum())} of {n})"),
+               title=f"{scene.name}, {n} robots: geodesic loss targets where the straight line is blocked")
+    print(f"{int(moved.sum())} of {n} robots' loss targets guided; wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

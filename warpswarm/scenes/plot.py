@@ -53,7 +53,8 @@ def _area_patch(area, **style):
 
 
 def plot_scene(scene: Scene, path: str | Path, episode: Episode | None = None, tracks: np.ndarray | None = None,
-               *, title: str | None = None, dpi: int = 110) -> Path:
+               *, title: str | None = None, dpi: int = 110,
+               arrows: tuple[np.ndarray, np.ndarray, str] | None = None) -> Path:
     """Write a top-down PNG of a scene.
 
     Args:
@@ -64,6 +65,7 @@ def plot_scene(scene: Scene, path: str | Path, episode: Episode | None = None, t
             ``episode`` is given).
         title: figure title (default: scene name and figures).
         dpi: resolution.
+        arrows: (xy [m, 2], direction [m, 2], label): unit arrows 0.6 m long from ``xy``, drawn in red with a legend.
 
     Returns:
         The written path.
@@ -123,6 +125,12 @@ def plot_scene(scene: Scene, path: str | Path, episode: Episode | None = None, t
             ax.plot([x, x + 0.45 * np.cos(yaw)], [y, y + 0.45 * np.sin(yaw)], "-", color="k", lw=0.6)
         gx, gy = episode.goal_xy[:, 0], episode.goal_xy[:, 1]
         ax.plot(gx, gy, "x", color="k", ms=3, mew=0.6)
+    if arrows is not None:
+        xy, uv, label = arrows
+        xy, uv = np.asarray(xy, dtype=np.float64).reshape(-1, 2), 0.6 * np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        ax.quiver(xy[:, 0], xy[:, 1], uv[:, 0], uv[:, 1], angles="xy", scale_units="xy", scale=1.0, color="tab:red",
+                  width=0.003, label=label, zorder=5)
+        ax.legend(loc="upper right", fontsize=7)
 
     pad = 0.5
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
