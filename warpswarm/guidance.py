@@ -100,6 +100,7 @@ class GeodesicGuide:
         inflate: obstacle growth: cells (and straight lines) closer than this to geometry are blocked [m].
         lookahead: the field's direction points this far along the shortest path [m].
         check_distance: longest stretch of the straight line that is tested [m].
+        margin: the grid reaches this far beyond the scene's bounds (obstacles, spawn and goal regions) [m].
     """
 
     def __init__(self, scenes, robots_per_env: int, device, *, resolution: float = 0.1, inflate: float = 0.2,
@@ -160,10 +161,6 @@ class GeodesicGuide:
         self.shapes = torch.as_tensor(np.asarray(shapes or [np.ones(2, dtype=int)]), device=self.device)
         self.field = torch.full((len(self.scenes) * self.robots_per_env,), -1, dtype=torch.long, device=self.device)
         """[n] field index of each robot (-1: straight target)."""
-
-    @property
-    def n_fields(self) -> int:
-        return len(self._keys)
 
     def set_groups(self, group: np.ndarray) -> None:
         """Point each robot at the field of its environment's scene and its spawn group's goal region.
