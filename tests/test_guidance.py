@@ -79,12 +79,10 @@ def test_trainer_guides_the_loss_target_only():
     trainer = NavTrainer(cfg, build_scenes(cfg.scene, cfg.envs), "cpu")
     _, obs = trainer.driver.nav_inputs()
     straight = trainer.driver.target_velocity()
-    guided = trainer.guide.target_velocity(trainer.driver.robot.pos[:, :2], straight, trainer._goal_xy)
+    guided = trainer.guide.target_velocity(trainer.driver.robot.pos[:, :2], straight, trainer.driver.goal_xy)
     assert (guided - straight).abs().amax() > 0.1  # the radial fence is in the way of some robots at the start
     # the observation's target-velocity entries are the straight target's (policy frame), not the guided one's
-    from warpswarm.policies import nav_observation
-
-    from warpswarm.policies import quat_rotate_inverse
+    from warpswarm.policies import nav_observation, quat_rotate_inverse
 
     r = trainer.driver.robot
     up = quat_rotate_inverse(r.quat, torch.tensor([0.0, 0.0, 1.0]).expand(r.quat.shape[0], 3))

@@ -211,6 +211,11 @@ class GeodesicGuide:
         return torch.where(guided.unsqueeze(-1), d * speed.unsqueeze(-1), straight)
 
 
+def changed_targets(guided: torch.Tensor, straight: torch.Tensor) -> torch.Tensor:
+    """[n] bool: robots whose target :meth:`GeodesicGuide.target_velocity` turned away from the straight one."""
+    return (guided - straight).abs().amax(dim=-1) > 1e-6
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m warpswarm.guidance --scene NAME [--n N] --out PNG``: draw where the guided target differs."""
     import argparse
@@ -240,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     xy = torch.tensor(np.array(episode.spawn_xy), dtype=torch.float32)
     straight = torch.tensor(np.array(episode.target_direction(episode.spawn_xy)), dtype=torch.float32)
     tv = guide.target_velocity(xy, straight, torch.tensor(np.array(episode.goal_xy), dtype=torch.float32))
-    moved = (tv - straight).abs().amax(dim=-1) > 1e-6
+    moved = changed_targets(tv, straight)
     plot_scene(scene, args.out, episode, arrows=(xy[moved].numpy(), tv[moved].numpy(),
                                                  f"guided loss target ({int(moved.sum())} of {n})"),
                title=f"{scene.name}, {n} robots: geodesic loss targets where the straight line is blocked")

@@ -20,6 +20,7 @@ import torch
 import warp as wp
 
 from warpswarm.config import NavTrainConfig
+from warpswarm.guidance import GeodesicGuide, changed_targets
 from warpswarm.rollout import NAV_EVERY, PolicyDriver
 from warpswarm.world import CONTROL_DT, SwarmWorld
 
@@ -133,11 +134,8 @@ class NavTrainer:
         self.registry = navigation_loss_registry(cfg.loss)
         self.guide = None
         if cfg.target_guidance == "geodesic":
-            from warpswarm.guidance import GeodesicGuide
-
             self.guide = GeodesicGuide(scenes, cfg.robots_per_env, self.device)
             self.guide.set_groups(self.world.group)
-            self._goal_xy = wp.to_torch(self.world.goal_xy_wp)
         self.guided_share = 0.0
         self.delay = torch.zeros(n, dtype=torch.int32, device=self.device)
         self.alpha = torch.zeros(n, device=self.device)
@@ -169,8 +167,8 @@ class NavTrainer:
             depth, obs = drv.nav_inputs()
             target = drv.target_velocity()
             if self.guide is not None:  # the losses' target only; obs keeps the straight one
-                guided_target = self.guide.target_velocity(drv.robot.pos[:, :2], target, self._goal_xy)
-                guided = guided + (guided_target - target).abs().amax(dim=-1).gt(1e-6).float().mean()
+                guided_target = self.guide.target_velocity(drv.robot.pos[:, :2], target, drv.goal_xy)
+                guided = guided + changed_targets(guided_target, target).float().mean()
                 target = guided_target
             targets.append(torch.cat([target, torch.zeros(self.n, 1, device=self.device)], dim=-1))
             out, drv.hidden = self.policy(depth, obs, drv.hidden)

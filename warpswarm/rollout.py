@@ -127,6 +127,11 @@ class PolicyDriver:
         return cls(world, loco=loco_policy, nav=nav_policy, **kw)
 
     # ------------------------------------------------------------------ pieces
+    @property
+    def goal_xy(self) -> torch.Tensor:
+        """[n, 2] goal points [m]: a zero-copy view of the world's goal array, refreshed in place by every reset."""
+        return self._goal_xy
+
     def target_velocity(self) -> torch.Tensor:
         """[n, 2] world-frame target velocity: toward the goal (slowing within ``max_speed`` m of it), or the
         scene's fixed direction, at the robot's maximum speed.
