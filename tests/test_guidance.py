@@ -4,6 +4,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from warpswarm.guidance import GeodesicGuide, shortest_path_field
@@ -61,6 +62,23 @@ def test_blocked_robots_are_led_to_the_nearer_exit_and_clear_ones_keep_their_tar
     torch.testing.assert_close(guide.target_velocity(xy, straight, near)[3], straight[3])
 
 
+def test_committed_robots_keep_the_side_they_walk_round():
+    guide = _fence_guide()
+    xy = torch.tensor([[4.3, -0.6], [4.3, -0.6], [4.3, -0.6], [3.5, 2.95]])  # below the centre line; clear line
+    straight = torch.tensor([[0.8, 0.0]] * 4)
+    goal = torch.stack([torch.full((4,), 9.0), xy[:, 1]], dim=-1)
+    nearer = guide.target_velocity(xy, straight, goal)
+    # standing, walking down (the nearer exit's side), walking up faster than commit_speed
+    vel = torch.tensor([[0.0, 0.0], [0.0, -0.5], [0.0, 0.5], [0.0, -0.5]])
+    tv = guide.target_velocity(xy, straight, goal, vel)
+    torch.testing.assert_close(tv[:2], nearer[:2])
+    torch.testing.assert_close(tv[2], nearer[2] * torch.tensor([1.0, -1.0]))  # mirrored about the straight line
+    assert tv[2, 1] > 0.4
+    torch.testing.assert_close(tv[3], straight[3])  # unguided robots keep the straight target whatever they do
+    slow = guide.target_velocity(xy, straight, goal, torch.tensor([[0.0, 0.05]] * 4))
+    torch.testing.assert_close(slow[:3], nearer[:3])  # below commit_speed the nearer side stands
+
+
 def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():
     guide = _fence_guide()
     xy = torch.tensor([[60.0, 0.0], [0.0, 0.0]])
@@ -70,12 +88,13 @@ def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():
     torch.testing.assert_close(tv, straight)
 
 
-def test_trainer_guides_the_loss_target_only():
+@pytest.mark.parametrize("guidance", ["geodesic", "committed"])
+def test_trainer_guides_the_loss_target_only(guidance):
     from warpswarm.config import NavTrainConfig
     from warpswarm.nav_train import NavTrainer, build_scenes
 
     cfg = NavTrainConfig(envs=1, robots_per_env=4, opt_steps=2, sim_steps_per_opt_step=8, scene="fence_exit_radial",
-                         target_guidance="geodesic")
+                         target_guidance=guidance)
     trainer = NavTrainer(cfg, build_scenes(cfg.scene, cfg.envs), "cpu")
     _, obs = trainer.driver.nav_inputs()
     straight = trainer.driver.target_velocity()

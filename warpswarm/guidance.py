@@ -19,7 +19,12 @@ Per robot and control step (:meth:`GeodesicGuide.target_velocity`):
   cannot be reached on the grid;
 * elsewhere the target is ``|v_s|`` along the field's direction at the robot's cell: toward the cell
   ``lookahead`` metres further along the shortest path (16-connected Dijkstra on ``resolution`` cells, obstacles
-  grown by ``inflate``).
+  grown by ``inflate``);
+* with ``--target-guidance committed`` a guided robot that already walks across its straight line, to the other
+  side than the shortest path's (faster than ``commit_speed``), gets that direction mirrored about the straight
+  line instead: it keeps the way round it took. Met head-on, a fence's nearer end may be out of the camera's
+  view; the nearer-exit target then differs between robots whose images and observations look alike, and their
+  mean is to stand still. Which way a robot is walking is in its observation.
 """
 
 from __future__ import annotations
@@ -101,12 +106,15 @@ class GeodesicGuide:
         lookahead: the field's direction points this far along the shortest path [m].
         check_distance: longest stretch of the straight line that is tested [m].
         margin: the grid reaches this far beyond the scene's bounds (obstacles, spawn and goal regions) [m].
+        commit_speed: with velocities given to :meth:`target_velocity`, a robot walking across its straight line
+            faster than this, to the other side than the shortest path's, keeps that side [m/s].
     """
 
     def __init__(self, scenes, robots_per_env: int, device, *, resolution: float = 0.1, inflate: float = 0.2,
-                 lookahead: float = 1.0, check_distance: float = 6.0, margin: float = 1.0) -> None:
-        if resolution <= 0 or inflate < 0 or lookahead <= 0 or check_distance <= 0:
-            raise ValueError("resolution, lookahead and check_distance must be > 0 and inflate >= 0")
+                 lookahead: float = 1.0, check_distance: float = 6.0, margin: float = 1.0,
+                 commit_speed: float = 0.1) -> None:
+        if resolution <= 0 or inflate < 0 or lookahead <= 0 or check_distance <= 0 or commit_speed < 0:
+            raise ValueError("resolution, lookahead and check_distance must be > 0, inflate and commit_speed >= 0")
         self.scenes = list(scenes)
         self.robots_per_env = int(robots_per_env)
         self.device = torch.device(device)
@@ -114,6 +122,7 @@ class GeodesicGuide:
         self.inflate = float(inflate)
         self.check_steps = max(1, math.ceil(check_distance / resolution))
         self.check_distance = float(check_distance)
+        self.commit_speed = float(commit_speed)
         keys, blocked, dirs, origins, shapes = {}, [], [], [], []
         by_scene: dict[int, int] = {}
         for scene in self.scenes:
@@ -189,13 +198,18 @@ class GeodesicGuide:
         ij = torch.minimum(ij.clamp_min(0), shape - 1)
         return f, ij[..., 0], ij[..., 1], on
 
-    def target_velocity(self, xy: torch.Tensor, straight: torch.Tensor, goal_xy: torch.Tensor) -> torch.Tensor:
+    def target_velocity(self, xy: torch.Tensor, straight: torch.Tensor, goal_xy: torch.Tensor,
+                        velocity: torch.Tensor | None = None) -> torch.Tensor:
         """[n, 2] guided target velocity.
 
         Args:
             xy: [n, 2] environment-local robot positions [m].
             straight: [n, 2] straight target velocity [m/s].
             goal_xy: [n, 2] goal points [m] (bound the tested stretch of the straight line).
+            velocity: [n, 2] the robots' planar velocities [m/s], or ``None``. Given, a guided robot that already
+                walks round the other side of the straight line (its velocity across that line, on the side away
+                from the shortest path's, faster than :attr:`commit_speed`) keeps its side: its target is the
+                shortest path's direction mirrored about the straight line (``--target-guidance committed``).
         """
         speed = torch.linalg.vector_norm(straight, dim=-1)
         unit = straight / speed.clamp_min(1e-9).unsqueeze(-1)
@@ -208,6 +222,12 @@ class GeodesicGuide:
         f, i, j, on = self._cells(xy, self.field)
         d = self.directions[f, i, j]
         guided = on & line_blocked & (torch.linalg.vector_norm(d, dim=-1) > 0.5) & (speed > 1e-6)
+        if velocity is not None:
+            along = (d * unit).sum(-1, keepdim=True)
+            across = d - along * unit  # the shortest path's side of the straight line
+            side = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True).clamp_min(1e-9)
+            other = (velocity * side).sum(-1) < -self.commit_speed
+            d = torch.where(other.unsqueeze(-1), 2.0 * along * unit - d, d)
         return torch.where(guided.unsqueeze(-1), d * speed.unsqueeze(-1), straight)
 
 
