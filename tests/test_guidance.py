@@ -64,19 +64,23 @@ def test_blocked_robots_are_led_to_the_nearer_exit_and_clear_ones_keep_their_tar
 
 def test_committed_robots_keep_the_side_they_walk_round():
     guide = _fence_guide()
-    xy = torch.tensor([[4.3, -0.6], [4.3, -0.6], [4.3, -0.6], [3.5, 2.95]])  # below the centre line; clear line
+    # facing the fence between the exits, below the centre line (the shortest path turns ~70 degrees off the
+    # straight line; twice); beside the lower exit (it turns ~20 degrees); in line with the upper exit (clear line)
+    xy = torch.tensor([[4.6, -0.6], [4.6, -0.6], [3.5, -4.0], [3.5, 2.95]])
     straight = torch.tensor([[0.8, 0.0]] * 4)
     goal = torch.stack([torch.full((4,), 9.0), xy[:, 1]], dim=-1)
     nearer = guide.target_velocity(xy, straight, goal)
-    # standing, walking down (the nearer exit's side), walking up faster than commit_speed
-    vel = torch.tensor([[0.0, 0.0], [0.0, -0.5], [0.0, 0.5], [0.0, -0.5]])
+    # walking down (the nearer exit's side); the others walking up faster than commit_speed
+    vel = torch.tensor([[0.0, -0.5], [0.0, 0.5], [0.0, -0.5], [0.0, -0.5]])
     tv = guide.target_velocity(xy, straight, goal, vel)
-    torch.testing.assert_close(tv[:2], nearer[:2])
-    torch.testing.assert_close(tv[2], nearer[2] * torch.tensor([1.0, -1.0]))  # mirrored about the straight line
-    assert tv[2, 1] > 0.4
+    torch.testing.assert_close(tv[0], nearer[0])
+    torch.testing.assert_close(tv[1], nearer[1] * torch.tensor([1.0, -1.0]))  # mirrored about the straight line
+    assert tv[1, 1] > 0.4
+    torch.testing.assert_close(tv[2], nearer[2])  # beside an exit the other way round is not offered
+    assert nearer[2, 1] > 0.1
     torch.testing.assert_close(tv[3], straight[3])  # unguided robots keep the straight target whatever they do
     slow = guide.target_velocity(xy, straight, goal, torch.tensor([[0.0, 0.05]] * 4))
-    torch.testing.assert_close(slow[:3], nearer[:3])  # below commit_speed the nearer side stands
+    torch.testing.assert_close(slow, nearer)  # below commit_speed the nearer side stands
 
 
 def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():

@@ -21,8 +21,9 @@ Per robot and control step (:meth:`GeodesicGuide.target_velocity`):
   ``lookahead`` metres further along the shortest path (16-connected Dijkstra on ``resolution`` cells, obstacles
   grown by ``inflate``);
 * with ``--target-guidance committed`` a guided robot that already walks across its straight line, to the other
-  side than the shortest path's (faster than ``commit_speed``), gets that direction mirrored about the straight
-  line instead: it keeps the way round it took. Met head-on, a fence's nearer end may be out of the camera's
+  side than the shortest path's (faster than ``commit_speed``), where that path turns more than 60 degrees away
+  from the straight line, gets the path's direction mirrored about the straight line instead: it keeps the way
+  round it took. Met head-on, a fence's nearer end may be out of the camera's
   view; the nearer-exit target then differs between robots whose images and observations look alike, and their
   mean is to stand still. Which way a robot is walking is in its observation.
 """
@@ -208,8 +209,9 @@ class GeodesicGuide:
             goal_xy: [n, 2] goal points [m] (bound the tested stretch of the straight line).
             velocity: [n, 2] the robots' planar velocities [m/s], or ``None``. Given, a guided robot that already
                 walks round the other side of the straight line (its velocity across that line, on the side away
-                from the shortest path's, faster than :attr:`commit_speed`) keeps its side: its target is the
-                shortest path's direction mirrored about the straight line (``--target-guidance committed``).
+                from the shortest path's, faster than :attr:`commit_speed`) where the shortest path turns more than
+                60 degrees away from the straight line keeps its side: its target is the shortest path's direction
+                mirrored about the straight line (``--target-guidance committed``).
         """
         speed = torch.linalg.vector_norm(straight, dim=-1)
         unit = straight / speed.clamp_min(1e-9).unsqueeze(-1)
@@ -226,7 +228,9 @@ class GeodesicGuide:
             along = (d * unit).sum(-1, keepdim=True)
             across = d - along * unit  # the shortest path's side of the straight line
             side = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True).clamp_min(1e-9)
-            other = (velocity * side).sum(-1) < -self.commit_speed
+            # only where the shortest path turns away from the straight line by more than 60 degrees (a wall met
+            # head-on): beside a fence's end the other way round may be the long way round the whole enclosure
+            other = ((velocity * side).sum(-1) < -self.commit_speed) & (along.squeeze(-1) < 0.5)
             d = torch.where(other.unsqueeze(-1), 2.0 * along * unit - d, d)
         return torch.where(guided.unsqueeze(-1), d * speed.unsqueeze(-1), straight)
 
