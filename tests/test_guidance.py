@@ -34,12 +34,12 @@ def test_shortest_paths_go_round_a_wall_and_stop_at_unreachable_cells():
     assert k // 40 == 0 and steps < 200
 
 
-def _fence_guide():
+def _fence_guide(**kwargs):
     from warpswarm.scenes import find_scene
     from warpswarm.scenes.usd import load_scene
 
     scene = load_scene(find_scene("circular_fence"))
-    guide = GeodesicGuide([scene], 4, "cpu")
+    guide = GeodesicGuide([scene], 4, "cpu", **kwargs)
     guide.set_groups(np.zeros(4, dtype=np.int64))
     return guide
 
@@ -81,6 +81,8 @@ def test_committed_robots_keep_the_side_they_walk_round():
     torch.testing.assert_close(tv[3], straight[3])  # unguided robots keep the straight target whatever they do
     slow = guide.target_velocity(xy, straight, goal, torch.tensor([[0.0, 0.05]] * 4))
     torch.testing.assert_close(slow, nearer)  # below commit_speed the nearer side stands
+    everywhere = _fence_guide(commit_angle=0.0)  # wherever guided: beside the exit too
+    assert everywhere.target_velocity(xy, straight, goal, vel)[2, 1] < -0.1
 
 
 def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():

@@ -23,9 +23,9 @@ Per robot and control step (:meth:`GeodesicGuide.target_velocity`):
 * with ``--target-guidance committed`` a guided robot that already walks across its straight line, to the other
   side than the shortest path's (faster than ``commit_speed``), where that path turns more than 60 degrees away
   from the straight line, gets the path's direction mirrored about the straight line instead: it keeps the way
-  round it took. Met head-on, a fence's nearer end may be out of the camera's
-  view; the nearer-exit target then differs between robots whose images and observations look alike, and their
-  mean is to stand still. Which way a robot is walking is in its observation.
+  round it took. Met head-on, a fence's nearer end may be out of the camera's view; the nearer-exit target then
+  differs between robots whose images and observations look alike, and their mean is to stand still. Which way a
+  robot is walking is in its observation.
 """
 
 from __future__ import annotations
@@ -109,13 +109,17 @@ class GeodesicGuide:
         margin: the grid reaches this far beyond the scene's bounds (obstacles, spawn and goal regions) [m].
         commit_speed: with velocities given to :meth:`target_velocity`, a robot walking across its straight line
             faster than this, to the other side than the shortest path's, keeps that side [m/s].
+        commit_angle: and only where the shortest path turns more than this away from the straight line (0: wherever
+            the target is guided, session 35's first probe) [deg].
     """
 
     def __init__(self, scenes, robots_per_env: int, device, *, resolution: float = 0.1, inflate: float = 0.2,
                  lookahead: float = 1.0, check_distance: float = 6.0, margin: float = 1.0,
-                 commit_speed: float = 0.1) -> None:
+                 commit_speed: float = 0.1, commit_angle: float = 60.0) -> None:
         if resolution <= 0 or inflate < 0 or lookahead <= 0 or check_distance <= 0 or commit_speed < 0:
             raise ValueError("resolution, lookahead and check_distance must be > 0, inflate and commit_speed >= 0")
+        if not 0.0 <= commit_angle <= 180.0:
+            raise ValueError("commit_angle must be in [0, 180] degrees")
         self.scenes = list(scenes)
         self.robots_per_env = int(robots_per_env)
         self.device = torch.device(device)
@@ -124,7 +128,8 @@ class GeodesicGuide:
         self.check_steps = max(1, math.ceil(check_distance / resolution))
         self.check_distance = float(check_distance)
         self.commit_speed = float(commit_speed)
-        keys, blocked, dirs, origins, shapes = {}, [], [], [], []
+        self.commit_cos = math.cos(math.radians(commit_angle))
+        keys, blocked, dirs, origins, shapes, field_scene = {}, [], [], [], [], []
         by_scene: dict[int, int] = {}
         for scene in self.scenes:
             if scene is None or id(scene) in by_scene:
@@ -137,6 +142,7 @@ class GeodesicGuide:
             ys = origin[1] + resolution * np.arange(size[1])
             centers = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)  # [W*H, 2], i along x
             free = (scene.clearance(centers, cap=inflate + resolution) >= inflate).reshape(size[0], size[1])
+            blocked.append(~free)  # once per scene: every goal region's field shares it
             for g, region in enumerate(scene.goals):
                 inside = region.area.contains(centers).reshape(size[0], size[1])
                 dist, parent = shortest_path_field(free, inside)
@@ -150,7 +156,7 @@ class GeodesicGuide:
                 d[~np.isfinite(dist.reshape(-1))] = 0.0  # unreachable: no guidance
                 keys[(by_scene[id(scene)], g)] = len(dirs)
                 dirs.append(d.reshape(size[0], size[1], 2))
-                blocked.append(~free)
+                field_scene.append(by_scene[id(scene)])
                 origins.append(origin)
                 shapes.append(size)
         self._scene_index = by_scene
@@ -158,15 +164,17 @@ class GeodesicGuide:
         n_fields = len(dirs)
         h_max, w_max = (np.max(shapes, axis=0) if shapes else (1, 1))
         dir_grid = np.zeros((max(n_fields, 1), h_max, w_max, 2), dtype=np.float32)
-        blocked_grid = np.zeros((max(n_fields, 1), h_max, w_max), dtype=bool)
+        blocked_grid = np.zeros((max(len(blocked), 1), h_max, w_max), dtype=bool)
         for f in range(n_fields):
             a, b = shapes[f]
             dir_grid[f, :a, :b] = dirs[f]
-            blocked_grid[f, :a, :b] = blocked[f]
+            blocked_grid[field_scene[f], :a, :b] = blocked[field_scene[f]]
         self.directions = torch.as_tensor(dir_grid, device=self.device)
         """[F, X, Y, 2] unit direction of the shortest path per cell (zero: no guidance)."""
         self.blocked = torch.as_tensor(blocked_grid, device=self.device)
-        """[F, X, Y] bool: cells within ``inflate`` of geometry."""
+        """[S, X, Y] bool per scene: cells within ``inflate`` of geometry."""
+        self.field_scene = torch.as_tensor(np.asarray(field_scene or [0], dtype=np.int64), device=self.device)
+        """[F] scene index of each field (its row of :attr:`blocked`)."""
         self.origins = torch.as_tensor(np.asarray(origins or [np.zeros(2)], dtype=np.float32), device=self.device)
         self.shapes = torch.as_tensor(np.asarray(shapes or [np.ones(2, dtype=int)]), device=self.device)
         self.field = torch.full((len(self.scenes) * self.robots_per_env,), -1, dtype=torch.long, device=self.device)
@@ -209,9 +217,9 @@ class GeodesicGuide:
             goal_xy: [n, 2] goal points [m] (bound the tested stretch of the straight line).
             velocity: [n, 2] the robots' planar velocities [m/s], or ``None``. Given, a guided robot that already
                 walks round the other side of the straight line (its velocity across that line, on the side away
-                from the shortest path's, faster than :attr:`commit_speed`) where the shortest path turns more than
-                60 degrees away from the straight line keeps its side: its target is the shortest path's direction
-                mirrored about the straight line (``--target-guidance committed``).
+                from the shortest path's, faster than ``commit_speed``) where the shortest path turns more than
+                ``commit_angle`` away from the straight line keeps its side: its target is the shortest path's
+                direction mirrored about the straight line (``--target-guidance committed``).
         """
         speed = torch.linalg.vector_norm(straight, dim=-1)
         unit = straight / speed.clamp_min(1e-9).unsqueeze(-1)
@@ -220,7 +228,7 @@ class GeodesicGuide:
         samples = xy.unsqueeze(1) + unit.unsqueeze(1) * (reach.unsqueeze(1) * s).unsqueeze(-1)  # [n, K, 2]
         field = self.field.unsqueeze(1).expand(-1, samples.shape[1])
         f, i, j, on = self._cells(samples, field)
-        line_blocked = (self.blocked[f, i, j] & on).any(dim=1)
+        line_blocked = (self.blocked[self.field_scene[f], i, j] & on).any(dim=1)
         f, i, j, on = self._cells(xy, self.field)
         d = self.directions[f, i, j]
         guided = on & line_blocked & (torch.linalg.vector_norm(d, dim=-1) > 0.5) & (speed > 1e-6)
@@ -228,9 +236,9 @@ class GeodesicGuide:
             along = (d * unit).sum(-1, keepdim=True)
             across = d - along * unit  # the shortest path's side of the straight line
             side = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True).clamp_min(1e-9)
-            # only where the shortest path turns away from the straight line by more than 60 degrees (a wall met
-            # head-on): beside a fence's end the other way round may be the long way round the whole enclosure
-            other = ((velocity * side).sum(-1) < -self.commit_speed) & (along.squeeze(-1) < 0.5)
+            # only where the shortest path turns far off the straight line (a wall met head-on): beside a fence's
+            # end the other way round may be the long way round the whole enclosure
+            other = ((velocity * side).sum(-1) < -self.commit_speed) & (along.squeeze(-1) < self.commit_cos)
             d = torch.where(other.unsqueeze(-1), 2.0 * along * unit - d, d)
         return torch.where(guided.unsqueeze(-1), d * speed.unsqueeze(-1), straight)
 
