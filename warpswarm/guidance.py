@@ -129,7 +129,8 @@ class GeodesicGuide:
         self.check_distance = float(check_distance)
         self.commit_speed = float(commit_speed)
         self.commit_cos = math.cos(math.radians(commit_angle))
-        keys, blocked, dirs, origins, shapes, field_scene = {}, [], [], [], [], []
+        blocked, dirs, origins, shapes, field_scene = [], [], [], [], []
+        field_of_goal: dict[int, np.ndarray] = {}  # per scene: goal-region index -> field index
         by_scene: dict[int, int] = {}
         for scene in self.scenes:
             if scene is None or id(scene) in by_scene:
@@ -154,13 +155,14 @@ class GeodesicGuide:
                 norm = np.linalg.norm(step, axis=1, keepdims=True)
                 d = np.where(norm > 1e-9, step / np.maximum(norm, 1e-9), 0.0)
                 d[~np.isfinite(dist.reshape(-1))] = 0.0  # unreachable: no guidance
-                keys[(by_scene[id(scene)], g)] = len(dirs)
                 dirs.append(d.reshape(size[0], size[1], 2))
                 field_scene.append(by_scene[id(scene)])
                 origins.append(origin)
                 shapes.append(size)
+            first = len(dirs) - len(scene.goals)
+            field_of_goal[by_scene[id(scene)]] = np.arange(first, len(dirs), dtype=np.int64)
         self._scene_index = by_scene
-        self._keys = keys
+        self._field_of_goal = field_of_goal
         n_fields = len(dirs)
         h_max, w_max = (np.max(shapes, axis=0) if shapes else (1, 1))
         dir_grid = np.zeros((max(n_fields, 1), h_max, w_max, 2), dtype=np.float32)
@@ -193,9 +195,7 @@ class GeodesicGuide:
             if scene is None:
                 continue
             sl = slice(e * per, (e + 1) * per)
-            goals = scene.goal_index[group[sl]]
-            s = self._scene_index[id(scene)]
-            field[sl] = [self._keys[(s, int(g))] for g in goals]
+            field[sl] = self._field_of_goal[self._scene_index[id(scene)]][scene.goal_index[group[sl]]]
         self.field = torch.as_tensor(field, device=self.device)
 
     def _cells(self, xy: torch.Tensor, field: torch.Tensor):
