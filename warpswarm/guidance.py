@@ -21,11 +21,11 @@ Per robot and control step (:meth:`GeodesicGuide.target_velocity`):
   ``lookahead`` metres further along the shortest path (16-connected Dijkstra on ``resolution`` cells, obstacles
   grown by ``inflate``);
 * with ``--target-guidance committed`` a guided robot that already walks across its straight line, to the other
-  side than the shortest path's (faster than ``commit_speed``), where that path turns more than 60 degrees away
-  from the straight line, gets the path's direction mirrored about the straight line instead: it keeps the way
-  round it took. Met head-on, a fence's nearer end may be out of the camera's view; the nearer-exit target then
-  differs between robots whose images and observations look alike, and their mean is to stand still. Which way a
-  robot is walking is in its observation.
+  side than the shortest path's (faster than ``commit_speed``), where that path turns more than ``commit_angle``
+  (60 degrees) away from the straight line, gets the path's direction mirrored about the straight line instead:
+  it keeps the way round it took. Met head-on, a fence's nearer end may be out of the camera's view; the
+  nearer-exit target then differs between robots whose images and observations look alike, and their mean is to
+  stand still. Which way a robot is walking is in its observation.
 """
 
 from __future__ import annotations
@@ -164,13 +164,15 @@ class GeodesicGuide:
         self._scene_index = by_scene
         self._field_of_goal = field_of_goal
         n_fields = len(dirs)
-        h_max, w_max = (np.max(shapes, axis=0) if shapes else (1, 1))
+        # every field's grid is its scene's: the scenes' grids bound both arrays
+        h_max, w_max = (np.max([g.shape for g in blocked], axis=0) if blocked else (1, 1))
         dir_grid = np.zeros((max(n_fields, 1), h_max, w_max, 2), dtype=np.float32)
         blocked_grid = np.zeros((max(len(blocked), 1), h_max, w_max), dtype=bool)
         for f in range(n_fields):
             a, b = shapes[f]
             dir_grid[f, :a, :b] = dirs[f]
-            blocked_grid[field_scene[f], :a, :b] = blocked[field_scene[f]]
+        for k, grid in enumerate(blocked):
+            blocked_grid[k, :grid.shape[0], :grid.shape[1]] = grid
         self.directions = torch.as_tensor(dir_grid, device=self.device)
         """[F, X, Y, 2] unit direction of the shortest path per cell (zero: no guidance)."""
         self.blocked = torch.as_tensor(blocked_grid, device=self.device)
