@@ -223,6 +223,43 @@ def circular_fence() -> Scene:
         horizon=36.0, target_speed=1.0, max_robots=96, default_robots=96, eval_counts=(24, 48, 72, 96))
 
 
+def ring_exits(name: str, radius: float, exits: list[tuple[float, float]], what: str) -> Scene:
+    """Training scene for the circular fence's wall between exits: a ring fence with openings of given centre
+    angles and chord widths; robots start inside and steer to the point straight ahead on a finish line beyond.
+
+    Args:
+        name: scene name.
+        radius: fence radius [m].
+        exits: (centre angle [deg], chord width [m]) of each opening.
+        what: the layout in words, for the description.
+    """
+    gaps = sorted((math.radians(a), math.asin(w / 2 / radius)) for a, w in exits)
+    gap_words = ", ".join(f"{w:.1f} m at {a:+.0f} deg" for a, w in sorted(exits))
+    return Scene(
+        name=name,
+        description=f"Ring fence with a wide wall between its exits (a training scene, not in the paper): robots "
+                    f"start at random inside a fence of {radius:.1f} m radius with openings {gap_words} ({what}) "
+                    f"and steer to the point straight ahead on a finish line at x = {radius + 2.1:.1f} m. Robots "
+                    f"whose straight line meets the wall between the exits must walk along it to one of them, as in "
+                    f"the circular fence.",
+        obstacles=tuple(ring_fence("Fence/seg", (0.0, 0.0), radius, gaps)),
+        spawns=(SpawnRegion(name="inside", area=Annulus(center=(0.0, 0.0), outer_radius=radius - 0.4),
+                            goal="finish"),),
+        goals=(GoalRegion(name="finish", area=rect(radius + 4.1, 0.0, 2.0, radius + 2.0), goal_point="nearest"),),
+        horizon=36.0, target_speed=1.0, max_robots=96, default_robots=48)
+
+
+def ring_exits_wide() -> Scene:
+    """Two 1.8 m exits at +-35 deg of a 5.5 m ring: a 4.9 m wall between them, wider than the circular fence's."""
+    return ring_exits("ring_exits_wide", 5.5, [(-35.0, 1.8), (35.0, 1.8)], "a 4.9 m wall between them")
+
+
+def ring_exits_skew() -> Scene:
+    """Two 2 m exits at +15 and -45 deg of a 5 m ring: the nearer exit is not the mirror of the farther."""
+    return ring_exits("ring_exits_skew", 5.0, [(-45.0, 2.0), (15.0, 2.0)],
+                      "a 3.2 m wall between them, off the ring's axis")
+
+
 def maze() -> Scene:
     """Up to 512 robots queue on the right and cross fence-enclosed intersecting paths to a finish line."""
     width = 6.0  # half width of the fenced corridor [m]
@@ -493,6 +530,8 @@ SCENES: dict[str, Callable[[], Scene]] = {
     "bridge_crossing": bridge_crossing,
     "fence_escape": fence_escape,
     "circular_fence": circular_fence,
+    "ring_exits_wide": ring_exits_wide,
+    "ring_exits_skew": ring_exits_skew,
     "maze": maze,
     "position_exchange": position_exchange,
     "fence_exit_radial": fence_exit_radial,

@@ -124,6 +124,24 @@ def test_committed_scenes_match_generators(tmp_path):
         assert load_scene(path).allclose(load_scene(find_scene(path.stem))), path.stem
 
 
+@pytest.mark.parametrize("name, radius, exits, wall", [("ring_exits_wide", 5.5, (-35.0, 35.0), 4.9),
+                                                      ("ring_exits_skew", 5.0, (-45.0, 15.0), 3.2)])
+def test_ring_exit_scenes_have_a_wide_wall_between_their_exits(name, radius, exits, wall):
+    scene = load_scene(find_scene(name))
+    r = np.linspace(0.0, radius + 1.0, 400)
+
+    def ray_clearance(deg):
+        a = math.radians(deg)
+        return scene.clearance(np.stack([r * math.cos(a), r * math.sin(a)], axis=1)).min()
+
+    for deg in exits:  # a robot (0.3 m half-width) walks straight out through each exit's centre
+        assert ray_clearance(deg) > 0.3, deg
+    blocked = [deg for deg in np.arange(exits[0], exits[1], 0.5) if ray_clearance(deg) < 0.05]
+    arc = radius * math.radians(max(blocked) - min(blocked))
+    assert abs(arc - wall) < 0.25, arc
+    assert ray_clearance(180.0) < 0.05 and ray_clearance(0.5 * (exits[0] + exits[1])) < 0.05
+
+
 def test_paper_figures():
     fence = load_scene(find_scene("circular_fence"))
     assert fence.horizon == 36.0 and fence.eval_counts == (24, 48, 72, 96)

@@ -56,6 +56,26 @@ def test_nav_cli_test_run_of_the_training_mix_has_one_environment_per_scene(tmp_
     assert config["envs"] == len(TRAINING_SCENES) and config["robots_per_env"] == 2
 
 
+def test_scene_list_cycles_its_scenes_over_the_environments(tmp_path):
+    from warpswarm.nav_train import TRAINING_SCENES, build_scenes, scene_mix
+    from warpswarm.scenes import SceneError, find_scene
+
+    assert scene_mix("maze") == ("maze",)
+    assert scene_mix("training") == TRAINING_SCENES
+    assert scene_mix("training,ring_exits_wide") == (*TRAINING_SCENES, "ring_exits_wide")
+    assert [s.name for s in build_scenes("ring_exits_wide, ring_exits_skew", 5)] == [
+        "ring_exits_wide", "ring_exits_skew"] * 2 + ["ring_exits_wide"]
+    odd = tmp_path / "a,b.usda"  # a file whose name holds a comma is one scene
+    odd.write_text(find_scene("gap_0.5").read_text())
+    assert scene_mix(str(odd)) == (str(odd),)
+    with pytest.raises(SceneError, match="empty scene name"):
+        scene_mix("maze,")
+    out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "maze,no_such_scene", "--test",
+                          "--n", "2", "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "no_such_scene" in out.stderr
+    assert not (tmp_path / "nav-test").exists()
+
+
 def test_unknown_scene_fails_clearly(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "train" / "nav.py"), "--scene", "no_such_scene", "--test",
                           "--runs-root", str(tmp_path)], capture_output=True, text=True, timeout=300)

@@ -143,7 +143,8 @@ class NavTrainConfig:
     seed: int = 0
     """Seed for python, numpy and torch RNGs [-]."""
     scene: str = "forest"
-    """Scene name (a ``scenes/<name>.usda``) or a path to a ``.usda`` file."""
+    """Scene name (a ``scenes/<name>.usda``) or a path to a ``.usda`` file; ``training`` for the paper's training
+    scenes, or a comma-separated list (``training,ring_exits_wide``) cycled over the environments."""
     envs: int = 4
     """Independent environments (worlds) [-]."""
     robots_per_env: int = 96

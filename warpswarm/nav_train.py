@@ -293,11 +293,29 @@ TRAINING_SCENES = ("position_exchange", "fence_exit_radial", "cylinder_crossing"
 forest)."""
 
 
+def scene_mix(name: str) -> tuple[str, ...]:
+    """The scenes cycled over the environments: ``training`` is :data:`TRAINING_SCENES`, ``a,b,c`` those names or
+    files in turn (``training`` may be one of them), anything else the one scene."""
+    from pathlib import Path
+
+    from warpswarm.scenes import SceneError
+
+    if name == "training":
+        return TRAINING_SCENES
+    if "," not in name or Path(name).is_file():
+        return (name,)
+    parts = [p.strip() for p in name.split(",")]
+    if not all(parts):
+        raise SceneError(f"empty scene name in the list {name!r}")
+    return tuple(nm for p in parts for nm in (TRAINING_SCENES if p == "training" else (p,)))
+
+
 def build_scenes(name: str, envs: int) -> list:
     from warpswarm.scenes import find_scene
     from warpswarm.scenes.usd import load_scene
 
-    names = [TRAINING_SCENES[e % len(TRAINING_SCENES)] for e in range(envs)] if name == "training" else [name] * envs
+    mix = scene_mix(name)
+    names = [mix[e % len(mix)] for e in range(envs)]
     cache = {}
     return [cache.setdefault(nm, load_scene(find_scene(nm))) for nm in names]
 
@@ -351,15 +369,15 @@ def main(argv=None) -> int:
     parser.add_argument("--n", type=int, default=None, help="robots per environment (alias of --robots-per-env)")
     parser.add_argument("--dump-params", default=None, help="write each rank's final policy weights to PATH.rank<r>.pt")
     parser.add_argument("--test", action="store_true",
-                        help="smoke run for CI: 1 environment of --n robots (with --scene training one per training "
-                             "scene), 2 optimisation steps of 8 sim steps")
+                        help="smoke run for CI: 1 environment of --n robots (one per scene of a mix: --scene training "
+                             "or a,b,c), 2 optimisation steps of 8 sim steps")
     args = parser.parse_args(argv)
     try:  # a setting out of range (NavTrainConfig.__post_init__) is a usage error, not a traceback
         cfg = config_from_namespace(NavTrainConfig, args)
         if args.n is not None:
             cfg = dataclasses.replace(cfg, robots_per_env=args.n)
         if args.test:
-            test_envs = len(TRAINING_SCENES) if cfg.scene == "training" else 1
+            test_envs = len(scene_mix(cfg.scene))
             cfg = dataclasses.replace(cfg, envs=test_envs, opt_steps=2,
                                       sim_steps_per_opt_step=8, checkpoint_every=1, run_name=cfg.run_name + "-test")
     except ValueError as e:
