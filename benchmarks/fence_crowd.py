@@ -113,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--substeps", type=int, default=4)
     parser.add_argument("--device", default=None)
+    parser.add_argument("--max-speed", type=float, default=None,
+                        help="every robot's maximum speed [m/s] (default: the scene's target speed, 1 m/s)")
     parser.add_argument("--json", required=True)
     parser.add_argument("--plot", default=None)
     args = parser.parse_args(argv)
@@ -162,14 +164,14 @@ def main(argv: list[str] | None = None) -> int:
                          "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],
                          "speed_mean": float(vel.mean()), **zone_counts(xy, radius)})
 
-    driver = Probe(world, loco=loco, nav=nav, seed=args.seed)
+    driver = Probe(world, loco=loco, nav=nav, seed=args.seed, max_speed=args.max_speed)
     metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True)
     summary = metrics[0].summary(metrics[0].proximity())
     outcome = metrics[0].outcomes()  # the episode's own per-robot outcomes, behind summary["outcomes"]
     by_line = outcome_by_line(outcome, blocked, between)
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
-                         "seconds": args.seconds, "substeps": args.substeps, "device": str(world.device),
+                         "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed, "device": str(world.device),
                          "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
               "outcomes": summary["outcomes"],
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),

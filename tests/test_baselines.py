@@ -96,12 +96,13 @@ def test_eval_cli_writes_json_and_png(tmp_path):
     out_json, out_png = tmp_path / "eval.json", tmp_path / "eval.png"
     cmd = [sys.executable, str(ROOT / "train" / "eval.py"), "--scene", "position_exchange", "--n", "4",
            "--controller", "flocking", "--seconds", "1", "--json", str(out_json), "--plot", str(out_png),
-           "--device", "cpu", "--no-progress", "--substeps", "2"]
+           "--device", "cpu", "--no-progress", "--substeps", "2", "--max-speed", "1.25"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads(out_json.read_text())
     assert report["config"]["scene"] == "position_exchange" and report["config"]["robots"] == 4
     assert report["config"]["substeps"] == 2  # named in the result when not the default 4
+    assert report["config"]["max_speed"] == 1.25
     seed0 = report["per_seed"][0]
     assert seed0["frames"] == 60 and sum(seed0["outcomes"].values()) == 4
     assert out_png.stat().st_size > 1000 and out_png.read_bytes()[:4] == b"\x89PNG"
@@ -114,6 +115,7 @@ def test_eval_cli_writes_json_and_png(tmp_path):
     (["--scene", "position_exchange", "--n", "999"], "at most"),
     (["--scene", "position_exchange", "--n", "4", "--policy", "/nonexistent/nav.pt"], "no checkpoint"),
     (["--scene", "position_exchange", "--n", "4", "--substeps", "0"], "substeps must be >= 1"),
+    (["--scene", "position_exchange", "--n", "4", "--max-speed", "0"], "max speed must be positive"),
 ])
 def test_eval_fails_cleanly(tmp_path, args, message, capsys):
     from warpswarm.evaluate import main

@@ -308,6 +308,8 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         raise EvalError(f"unknown finished mode {finished!r}; choose one of {', '.join(FINISHED_MODES)}")
     if seeds < 1 or n < 1:
         raise EvalError(f"need at least one seed and one robot, got seeds={seeds}, n={n}")
+    if max_speed is not None and not max_speed > 0:
+        raise EvalError(f"max speed must be positive, got {max_speed} m/s")
     try:
         scene = load_scene(find_scene(scene_name))
     except (SceneError, FileNotFoundError) as e:
@@ -478,6 +480,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="save the running episode to this file and continue from it when it exists "
                              "(removed once the JSON is written)")
     parser.add_argument("--snapshot-every", type=float, default=300.0, help="seconds between snapshots")
+    parser.add_argument("--max-speed", type=float, default=None,
+                        help="every robot's maximum speed [m/s], the navigation policy's speed input (default: the "
+                             "scene's target speed; training samples 0.51-1.5)")
     args = parser.parse_args(argv)
 
     import warp as wp
@@ -499,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
                           seeds=args.seeds, seconds=args.seconds, device=args.device, seed=args.seed,
                           progress=not args.no_progress, supersample=args.camera_supersample, ppo=args.ppo,
                           snapshot=args.snapshot, snapshot_every_s=args.snapshot_every, substeps=args.substeps,
-                          finished=args.finished.replace("-", "_"))
+                          finished=args.finished.replace("-", "_"), max_speed=args.max_speed)
     except EvalError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
