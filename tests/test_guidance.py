@@ -85,6 +85,25 @@ def test_committed_robots_keep_the_side_they_walk_round():
     assert everywhere.target_velocity(xy, straight, goal, vel)[2, 1] < -0.1
 
 
+def test_right_hand_robots_that_walk_neither_way_go_round_on_their_right():
+    guide = _fence_guide()
+    # facing the fence between the exits above and below the centre line (the shortest paths turn ~70 degrees left
+    # and right); beside the lower exit (it turns ~20 degrees left)
+    xy = torch.tensor([[4.6, 0.6], [4.6, -0.6], [3.5, -4.0], [4.6, 0.6]])
+    straight = torch.tensor([[0.8, 0.0]] * 4)
+    goal = torch.stack([torch.full((4,), 9.0), xy[:, 1]], dim=-1)
+    nearer = guide.target_velocity(xy, straight, goal)
+    assert nearer[0, 1] > 0.4 and nearer[1, 1] < -0.4 and nearer[2, 1] > 0.1
+    # standing (the first three), or already walking left faster than commit_speed (the last)
+    vel = torch.tensor([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.5]])
+    tv = guide.target_velocity(xy, straight, goal, vel, keep_right=True)
+    torch.testing.assert_close(tv[0], nearer[0] * torch.tensor([1.0, -1.0]))  # the right (-y) side instead
+    torch.testing.assert_close(tv[1], nearer[1])  # the shortest path already goes right
+    torch.testing.assert_close(tv[2], nearer[2])  # beside an exit: not head-on, the nearer side stands
+    torch.testing.assert_close(tv[3], nearer[3])  # committed to the left
+    torch.testing.assert_close(guide.target_velocity(xy, straight, goal, vel), nearer)  # committed: no tie-break
+
+
 def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():
     guide = _fence_guide()
     xy = torch.tensor([[60.0, 0.0], [0.0, 0.0]])
@@ -94,7 +113,7 @@ def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():
     torch.testing.assert_close(tv, straight)
 
 
-@pytest.mark.parametrize("guidance", ["geodesic", "committed"])
+@pytest.mark.parametrize("guidance", ["geodesic", "committed", "right_hand"])
 def test_trainer_guides_the_loss_target_only(guidance):
     from warpswarm.config import NavTrainConfig
     from warpswarm.nav_train import NavTrainer, build_scenes

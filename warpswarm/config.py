@@ -198,13 +198,14 @@ class NavTrainConfig:
     ``None`` (freshly initialised). Ignored on ``--resume``, which restores the run's own checkpoint."""
     checkpoint_every: int = 50
     """Write a periodic checkpoint every this many optimisation steps (``latest.pt`` is written every step) [-]."""
-    target_guidance: Literal["straight", "geodesic", "committed"] = "straight"
+    target_guidance: Literal["straight", "geodesic", "committed", "right_hand"] = "straight"
     """Target velocity of the losses: ``straight`` = the paper's (toward the goal, or the scene's fixed direction);
     ``geodesic`` = along the shortest obstacle-free path to the goal region wherever the straight line is blocked
     (training only: the policy's observation keeps the straight target; :mod:`warpswarm.guidance`); ``committed`` =
     ``geodesic``, but a robot already walking round the other side of its straight line keeps that side (the way
     round a fence met head-on is then the one the robot took, which its observation shows, not the nearer one,
-    which its camera may not see)."""
+    which its camera may not see); ``right_hand`` = ``committed``, and a robot meeting a wall head-on that walks
+    neither way yet goes round on its right."""
     loss: NavLossConfig = field(default_factory=NavLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)

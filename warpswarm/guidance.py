@@ -25,7 +25,10 @@ Per robot and control step (:meth:`GeodesicGuide.target_velocity`):
   (60 degrees) away from the straight line, gets the path's direction mirrored about the straight line instead:
   it keeps the way round it took. Met head-on, a fence's nearer end may be out of the camera's view; the
   nearer-exit target then differs between robots whose images and observations look alike, and their mean is to
-  stand still. Which way a robot is walking is in its observation.
+  stand still. Which way a robot is walking is in its observation;
+* with ``--target-guidance right_hand`` as ``committed``, and a robot there that does not yet walk across its
+  straight line either way (slower than ``commit_speed``) goes round on its right: one rule for the robots that
+  stand alike before a wall (the paper's swarms yield to the right).
 """
 
 from __future__ import annotations
@@ -210,7 +213,7 @@ class GeodesicGuide:
         return f, ij[..., 0], ij[..., 1], on
 
     def target_velocity(self, xy: torch.Tensor, straight: torch.Tensor, goal_xy: torch.Tensor,
-                        velocity: torch.Tensor | None = None) -> torch.Tensor:
+                        velocity: torch.Tensor | None = None, *, keep_right: bool = False) -> torch.Tensor:
         """[n, 2] guided target velocity.
 
         Args:
@@ -222,6 +225,10 @@ class GeodesicGuide:
                 from the shortest path's, faster than ``commit_speed``) where the shortest path turns more than
                 ``commit_angle`` away from the straight line keeps its side: its target is the shortest path's
                 direction mirrored about the straight line (``--target-guidance committed``).
+            keep_right: with ``velocity``, a robot there that walks across its straight line slower than
+                ``commit_speed`` (either way) goes round on its right: the shortest path's direction, mirrored
+                about the straight line where that path turns left (``--target-guidance right_hand``). Met
+                head-on, both ways round may look alike to the robot; one rule for all of them is learnable.
         """
         speed = torch.linalg.vector_norm(straight, dim=-1)
         unit = straight / speed.clamp_min(1e-9).unsqueeze(-1)
@@ -240,7 +247,13 @@ class GeodesicGuide:
             side = across / torch.linalg.vector_norm(across, dim=-1, keepdim=True).clamp_min(1e-9)
             # only where the shortest path turns far off the straight line (a wall met head-on): beside a fence's
             # end the other way round may be the long way round the whole enclosure
-            other = ((velocity * side).sum(-1) < -self.commit_speed) & (along.squeeze(-1) < self.commit_cos)
+            lateral = (velocity * side).sum(-1)  # > 0: toward the shortest path's side
+            head_on = along.squeeze(-1) < self.commit_cos
+            other = lateral < -self.commit_speed
+            if keep_right:  # undecided robots: the right-hand side of the straight line (unit turned by -90 deg)
+                path_left = (side[..., 0] * unit[..., 1] - side[..., 1] * unit[..., 0]) < 0
+                other = other | ((lateral.abs() <= self.commit_speed) & path_left)
+            other = other & head_on
             d = torch.where(other.unsqueeze(-1), 2.0 * along * unit - d, d)
         return torch.where(guided.unsqueeze(-1), d * speed.unsqueeze(-1), straight)
 

@@ -133,7 +133,7 @@ class NavTrainer:
         self.surrogate.set_obstacles(cylinders=[o[0] for o in obstacles], boxes=[o[1] for o in obstacles])
         self.registry = navigation_loss_registry(cfg.loss)
         self.guide = None
-        if cfg.target_guidance in ("geodesic", "committed"):
+        if cfg.target_guidance in ("geodesic", "committed", "right_hand"):
             self.guide = GeodesicGuide(scenes, cfg.robots_per_env, self.device)
             self.guide.set_groups(self.world.group)
         self.guided_share = 0.0
@@ -167,8 +167,10 @@ class NavTrainer:
             depth, obs = drv.nav_inputs()
             target = drv.target_velocity()
             if self.guide is not None:  # the losses' target only; obs keeps the straight one
-                vel = drv.robot.lin_vel[:, :2] if self.cfg.target_guidance == "committed" else None
-                guided_target = self.guide.target_velocity(drv.robot.pos[:, :2], target, drv.goal_xy, vel)
+                mode = self.cfg.target_guidance
+                vel = drv.robot.lin_vel[:, :2] if mode in ("committed", "right_hand") else None
+                guided_target = self.guide.target_velocity(drv.robot.pos[:, :2], target, drv.goal_xy, vel,
+                                                           keep_right=mode == "right_hand")
                 guided = guided + changed_targets(guided_target, target).float().mean()
                 target = guided_target
             targets.append(torch.cat([target, torch.zeros(self.n, 1, device=self.device)], dim=-1))
