@@ -171,8 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     by_line = outcome_by_line(outcome, blocked, between)
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
-                         "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed, "device": str(world.device),
-                         "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
+                         "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
+                         "device": str(world.device), "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
               "outcomes": summary["outcomes"],
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
                             "speed_mean": float(np.mean([r["speed_mean"] for r in later])),

@@ -133,7 +133,7 @@ class NavTrainer:
         self.surrogate.set_obstacles(cylinders=[o[0] for o in obstacles], boxes=[o[1] for o in obstacles])
         self.registry = navigation_loss_registry(cfg.loss)
         self.guide = None
-        if cfg.target_guidance in ("geodesic", "committed", "right_hand"):
+        if cfg.target_guidance != "straight":
             self.guide = GeodesicGuide(scenes, cfg.robots_per_env, self.device)
             self.guide.set_groups(self.world.group)
         self.guided_share = 0.0
@@ -302,13 +302,12 @@ def scene_mix(name: str) -> tuple[str, ...]:
 
     from warpswarm.scenes import SceneError
 
-    if name == "training":
-        return TRAINING_SCENES
-    if "," not in name or Path(name).is_file():
-        return (name,)
-    parts = [p.strip() for p in name.split(",")]
-    if not all(parts):
-        raise SceneError(f"empty scene name in the list {name!r}")
+    if "," in name and not Path(name).is_file():
+        parts = [p.strip() for p in name.split(",")]
+        if not all(parts):
+            raise SceneError(f"empty scene name in the list {name!r}")
+    else:
+        parts = [name]
     return tuple(nm for p in parts for nm in (TRAINING_SCENES if p == "training" else (p,)))
 
 
