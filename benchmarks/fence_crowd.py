@@ -15,7 +15,10 @@ is slowing them itself. The plot shows both speeds and the counts over time.
 Per robot it also records the spawn point, the outcome, and whether the straight line from the spawn to the goal
 runs clear of the fence (through an exit, :func:`line_blocked`) or meets it between the exits or beside them
 (:func:`between_exits`): robots whose line is blocked get out only by leaving it, so their share out is what the
-policy adds to walking straight at the goal. The third panel maps the spawns by outcome.
+policy adds to walking straight at the goal. The third panel maps the spawns by outcome. It also records which
+opening each robot first crossed the fence ring through and when (:func:`nearest_exit`), and per opening how many
+used it and at what rate (:func:`exit_use`): a policy that sends the robots between the exits all one way loads one
+exit and leaves the other idle.
 """
 
 from __future__ import annotations
@@ -105,6 +108,34 @@ def outcome_by_line(outcome: np.ndarray, blocked: np.ndarray,
             | {"robots": int(sel.sum())} for name, sel in groups}
 
 
+def nearest_exit(phi: np.ndarray, exits: np.ndarray) -> np.ndarray:
+    """[n] index into ``exits`` (polar angles [rad]) of the opening nearest each polar angle ``phi`` [rad]."""
+    d = np.angle(np.exp(1j * (np.asarray(phi)[:, None] - np.asarray(exits)[None, :])))
+    return np.abs(d).argmin(axis=1)
+
+
+def exit_use(exit_index: np.ndarray, exit_time: np.ndarray, exits: np.ndarray,
+             groups: dict[str, np.ndarray] | None = None) -> list[dict]:
+    """Per opening: how many robots first crossed the fence ring there, when the first and the last did, and the
+    rate between the 10th and the 90th percentile of their crossing times [robots/s]; ``groups`` (name -> [n] bool)
+    adds the count of each group's robots that used it. ``exit_index`` is -1 for robots that never crossed."""
+    out = []
+    for k, phi in enumerate(exits):
+        sel = exit_index == k
+        t = np.sort(exit_time[sel])
+        row = {"angle_deg": round(float(np.degrees(phi)), 1), "robots": int(sel.sum()),
+               "first_s": float(t[0]) if len(t) else None, "last_s": float(t[-1]) if len(t) else None,
+               "rate_p10_p90_per_s": None}
+        if len(t) >= 5:
+            lo, hi = np.percentile(t, [10, 90])
+            if hi > lo:
+                row["rate_p10_p90_per_s"] = float(0.8 * len(t) / (hi - lo))
+        for name, g in (groups or {}).items():
+            row[name] = int((sel & g).sum())
+        out.append(row)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/fence_crowd.py", description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="default", help="navigation checkpoint (default: the committed one)")
@@ -142,10 +173,13 @@ def main(argv: list[str] | None = None) -> int:
                        substeps=args.substeps)
     from warpswarm.nav_train import scene_obstacles_xy
 
+    exits = exit_angles(scene)
     spawn_xy = world.spawn_xy.copy()  # environment frame = world frame for the one environment
     blocked = line_blocked(spawn_xy, world.goal_xy, scene_obstacles_xy(scene)[1])
-    between = between_exits(spawn_xy, world.goal_xy, radius, exit_angles(scene))
+    between = between_exits(spawn_xy, world.goal_xy, radius, exits)
     rows: list[dict] = []
+    exit_index = np.full(world.n_robots, -1)  # opening each robot first crossed the fence ring through (-1: not yet)
+    exit_time = np.full(world.n_robots, np.nan)
 
     class Probe(PolicyDriver):
         active = np.ones(world.n_robots, dtype=bool)
@@ -153,12 +187,17 @@ def main(argv: list[str] | None = None) -> int:
 
         def navigation_command(self) -> None:
             super().navigation_command()
+            xy_all = self.robot.pos[:, :2].cpu().numpy()
+            crossed = (np.hypot(xy_all[:, 0], xy_all[:, 1]) >= radius) & (exit_index < 0)
+            if crossed.any():
+                exit_index[crossed] = nearest_exit(np.arctan2(xy_all[crossed, 1], xy_all[crossed, 0]), exits)
+                exit_time[crossed] = self.frame * CONTROL_DT
             active = self.active
             if not active.any():
                 return
             cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]
             vel = torch.linalg.norm(self.robot.lin_vel[:, :2], dim=-1).cpu().numpy()[active]
-            xy = self.robot.pos[:, :2].cpu().numpy()[active]
+            xy = xy_all[active]
             rows.append({"t_s": round(self.frame * CONTROL_DT, 4), "active": int(active.sum()),
                          "cmd_speed_mean": float(cmd.mean()),
                          "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],
@@ -169,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     summary = metrics[0].summary(metrics[0].proximity())
     outcome = metrics[0].outcomes()  # the episode's own per-robot outcomes, behind summary["outcomes"]
     by_line = outcome_by_line(outcome, blocked, between)
+    use = exit_use(exit_index, exit_time, exits,
+                   {"line_clear": ~blocked, "blocked_between_exits": blocked & between,
+                    "blocked_beside_exits": blocked & ~between})
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
@@ -177,10 +219,11 @@ def main(argv: list[str] | None = None) -> int:
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
                             "speed_mean": float(np.mean([r["speed_mean"] for r in later])),
                             **{z: float(np.mean([r[z] for r in later])) for z in ZONES}},
-              "by_straight_line": by_line, "line_margin_m": LINE_MARGIN,
+              "by_straight_line": by_line, "exits": use, "line_margin_m": LINE_MARGIN,
               "robots": [{"spawn_xy": [round(float(v), 3) for v in spawn_xy[i]], "line_blocked": bool(blocked[i]),
                           "line_meets_fence_between_exits": bool(blocked[i] and between[i]),
-                          "outcome": str(outcome[i])} for i in range(world.n_robots)],
+                          "outcome": str(outcome[i]), "exit": int(exit_index[i]),
+                          "exit_s": None if exit_index[i] < 0 else round(float(exit_time[i]), 3)} for i in range(world.n_robots)],
               "rows": rows}
     write_json_atomic(result, args.json)
     a = result["after_10s"]
@@ -190,6 +233,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, c in by_line.items():
         print(f"straight line {name.replace('line_', '').replace('_', ' ')}: {c['success']} of {c['robots']} out, "
               f"{c['timeout']} timeouts, {c['turnover']} turned over")
+    for e in use:
+        rate = "-" if e["rate_p10_p90_per_s"] is None else f"{e['rate_p10_p90_per_s']:.2f}"
+        print(f"exit at {e['angle_deg']:+.0f} deg: {e['robots']} robots crossed ({e['blocked_between_exits']} whose line "
+              f"meets the fence between the exits), {rate} robots/s between the 10th and 90th percentile")
     if args.plot:
         import matplotlib
 

@@ -72,3 +72,41 @@ def test_bad_input_exits_non_zero_and_writes_nothing(crowd, tmp_path, capsys):
     assert crowd.main(["--policy", str(tmp_path / "missing.pt"), "--json", str(out)]) == 2
     assert "no checkpoint" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_nearest_exit_wraps_round_the_circle(crowd):
+    exits = np.radians([-30.0, 30.0])
+    phi = np.radians([-29.0, 31.0, 1.0, -1.0, 179.0, -179.0])
+    # 1 deg is nearer +30 than -30 (29 vs 31 deg); across the +-180 deg seam 179 deg is 149 deg from +30 and 151 deg
+    # from -30, -179 deg the other way round
+    assert crowd.nearest_exit(phi, exits).tolist() == [0, 1, 1, 0, 1, 0]
+
+
+def test_exit_use_counts_groups_and_rates(crowd):
+    exits = np.radians([-30.0, 30.0])
+    # ten robots through the first opening at 1..10 s, two through the second, one never out
+    index = np.array([0] * 10 + [1, 1, -1])
+    time = np.array([float(t) for t in range(1, 11)] + [4.0, 6.0, np.nan])
+    between = np.zeros(13, dtype=bool)
+    between[[0, 1, 10]] = True
+    use = crowd.exit_use(index, time, exits, {"blocked_between_exits": between})
+    assert [u["robots"] for u in use] == [10, 2]
+    assert [u["blocked_between_exits"] for u in use] == [2, 1]
+    assert use[0]["first_s"] == 1.0 and use[0]["last_s"] == 10.0
+    # 80 % of ten crossings between the 10th (1.9 s) and 90th (9.1 s) percentile: 8 / 7.2 s
+    assert use[0]["rate_p10_p90_per_s"] == pytest.approx(8.0 / 7.2)
+    assert use[1]["rate_p10_p90_per_s"] is None  # too few crossings for a rate
+    assert use[0]["angle_deg"] == -30.0
+
+
+def test_a_short_episode_writes_the_exit_record(crowd, tmp_path):
+    import json
+
+    out = tmp_path / "crowd.json"
+    assert crowd.main(["--n", "3", "--seconds", "1", "--device", "cpu", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert sum(result["outcomes"].values()) == 3
+    assert [round(e["angle_deg"]) for e in result["exits"]] == [-30, 30]
+    # nobody walks from r <= 5.5 m through the fence ring at 5.9 m in one second
+    assert all(r["exit"] == -1 and r["exit_s"] is None for r in result["robots"])
+    assert sum(e["robots"] for e in result["exits"]) == 0
