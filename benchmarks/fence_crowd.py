@@ -223,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
               "robots": [{"spawn_xy": [round(float(v), 3) for v in spawn_xy[i]], "line_blocked": bool(blocked[i]),
                           "line_meets_fence_between_exits": bool(blocked[i] and between[i]),
                           "outcome": str(outcome[i]), "exit": int(exit_index[i]),
-                          "exit_s": None if exit_index[i] < 0 else round(float(exit_time[i]), 3)} for i in range(world.n_robots)],
+                          "exit_s": None if exit_index[i] < 0 else round(float(exit_time[i]), 3)}
+                         for i in range(world.n_robots)],
               "rows": rows}
     write_json_atomic(result, args.json)
     a = result["after_10s"]
@@ -235,8 +236,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{c['timeout']} timeouts, {c['turnover']} turned over")
     for e in use:
         rate = "-" if e["rate_p10_p90_per_s"] is None else f"{e['rate_p10_p90_per_s']:.2f}"
-        print(f"exit at {e['angle_deg']:+.0f} deg: {e['robots']} robots crossed ({e['blocked_between_exits']} whose line "
-              f"meets the fence between the exits), {rate} robots/s between the 10th and 90th percentile")
+        print(f"exit at {e['angle_deg']:+.0f} deg: {e['robots']} robots crossed ({e['blocked_between_exits']} whose "
+              f"line meets the fence between the exits), {rate} robots/s between the 10th and 90th percentile")
     if args.plot:
         import matplotlib
 
@@ -255,6 +256,12 @@ def main(argv: list[str] | None = None) -> int:
         ax0.legend(fontsize=8)
         for z in ZONES:
             ax1.plot(t, [r[z] for r in rows], label=z.replace("_", " "))
+        for k, e in enumerate(use):  # cumulative crossings of the fence ring per opening
+            crossed_at = np.sort(exit_time[exit_index == k])
+            if len(crossed_at):
+                ax1.step(np.concatenate([[0.0], crossed_at, [args.seconds]]),
+                         np.concatenate([[0], np.arange(1, len(crossed_at) + 1), [len(crossed_at)]]), where="post",
+                         ls="--", lw=1, label=f"crossed at {e['angle_deg']:+.0f} deg (cumulative)")
         ax1.set(xlabel="time [s]", ylabel="robots", title=f"where they are (fence radius {radius:.1f} m)")
         ax1.legend(fontsize=8)
         for segment in scene.obstacles:
