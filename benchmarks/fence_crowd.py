@@ -164,6 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.n <= scene.max_robots:
         print(f"error: the circular fence spawns 1 to {scene.max_robots} robots, asked for {args.n}", file=sys.stderr)
         return 2
+    if args.max_speed is not None and not args.max_speed > 0:  # as train/eval.py: 0 stands still, < 0 walks away
+        print(f"error: max speed must be positive, got {args.max_speed} m/s", file=sys.stderr)
+        return 2
     try:
         nav, loco = load_nav_policy(args.policy), load_loco_policy("default")
     except (CheckpointNotFoundError, FileNotFoundError) as e:

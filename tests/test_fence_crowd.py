@@ -71,6 +71,8 @@ def test_bad_input_exits_non_zero_and_writes_nothing(crowd, tmp_path, capsys):
     assert crowd.main(["--n", "500", "--json", str(out)]) == 2
     assert crowd.main(["--policy", str(tmp_path / "missing.pt"), "--json", str(out)]) == 2
     assert "no checkpoint" in capsys.readouterr().err
+    assert crowd.main(["--n", "3", "--max-speed", "0", "--json", str(out)]) == 2
+    assert "max speed must be positive" in capsys.readouterr().err
     assert not out.exists()
 
 
