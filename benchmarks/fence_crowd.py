@@ -32,6 +32,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from warpswarm.scenes.geometry import wrap_angle  # noqa: E402  (numpy only; the heavy modules load in main)
+
 ZONES = ("inside", "at_fence", "outside")
 """Robots still in the race by their distance r from the fence's centre: r < R - 1.5 m, R - 1.5 m <= r < R, r >= R."""
 AT_FENCE_BAND = 1.5  # [m] inside the fence's centre line
@@ -110,8 +112,7 @@ def outcome_by_line(outcome: np.ndarray, blocked: np.ndarray,
 
 def nearest_exit(phi: np.ndarray, exits: np.ndarray) -> np.ndarray:
     """[n] index into ``exits`` (polar angles [rad]) of the opening nearest each polar angle ``phi`` [rad]."""
-    d = np.angle(np.exp(1j * (np.asarray(phi)[:, None] - np.asarray(exits)[None, :])))
-    return np.abs(d).argmin(axis=1)
+    return np.abs(wrap_angle(np.asarray(phi)[:, None] - np.asarray(exits)[None, :])).argmin(axis=1)
 
 
 def exit_use(exit_index: np.ndarray, exit_time: np.ndarray, exits: np.ndarray,
