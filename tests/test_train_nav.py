@@ -163,6 +163,35 @@ def test_joint_locomotion_training_updates_both_policies():
     assert all(torch.equal(p, b) for p, b in zip(frozen.driver.loco.parameters(), before))
 
 
+def test_freeze_nav_trains_only_the_locomotion_policy():
+    """--freeze-nav --no-freeze-loco: the locomotion policy takes its S_l steps in the navigation scene while the
+    navigation policy, run without gradients, keeps every weight; the navigation losses are still reported."""
+    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.nav_train import NavTrainer, build_scenes
+
+    cfg = NavTrainConfig(envs=1, robots_per_env=4, opt_steps=5, sim_steps_per_opt_step=40, scene="position_exchange",
+                         freeze_loco=False, freeze_nav=True, init_checkpoint="default")
+    trainer = NavTrainer(cfg, build_scenes(cfg.scene, cfg.envs), "cpu", loco=load_loco_policy())
+    loco_before = [p.detach().clone() for p in trainer.joint.policy.parameters()]
+    nav_before = [p.detach().clone() for p in trainer.policy.parameters()]
+    m = trainer.train_step()
+    assert m["loco/updates"] == 2.0 and m["grad_norm"] == 0.0
+    assert torch.isfinite(torch.tensor([m["loss/total"], m["loco/total"]])).all() and m["loss/total"] > 0.0
+    assert all(torch.equal(p, b) for p, b in zip(trainer.policy.parameters(), nav_before))
+    assert all(p.grad is None for p in trainer.policy.parameters())
+    assert any(not torch.equal(p, b) for p, b in zip(trainer.joint.policy.parameters(), loco_before))
+
+
+def test_freeze_nav_needs_a_trained_locomotion_run_and_a_checkpoint():
+    with pytest.raises(ValueError, match="--no-freeze-loco"):
+        NavTrainConfig(freeze_nav=True, init_checkpoint="default")
+    with pytest.raises(ValueError, match="--init-checkpoint"):
+        NavTrainConfig(freeze_nav=True, freeze_loco=False)
+    with pytest.raises(ValueError, match="--init-checkpoint"):
+        NavTrainConfig(freeze_nav=True, freeze_loco=False, init_checkpoint="none")
+    NavTrainConfig(freeze_nav=True, freeze_loco=False, init_checkpoint="default")
+
+
 def test_loco_window_must_divide_the_navigation_window():
     import pytest
 

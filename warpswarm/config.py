@@ -176,6 +176,11 @@ class NavTrainConfig:
     freeze_loco: bool = True
     """Keep the locomotion policy fixed (loaded from ``loco_checkpoint``) while training navigation;
     ``--no-freeze-loco`` trains it too (Algorithm 1, :mod:`warpswarm.joint_loco`)."""
+    freeze_nav: bool = False
+    """Keep the navigation policy fixed (its weights from ``init_checkpoint``) and train only the locomotion policy,
+    in the navigation scenes' crowds with the navigation policy's commands; needs ``--no-freeze-loco``. The
+    navigation policy then runs without gradients: no navigation backward pass and no navigation update (the
+    navigation losses are still computed and logged)."""
     loco_sim_steps_per_opt_step: int = 20
     """With ``--no-freeze-loco``: control frames per locomotion update (S_l) [-]; must then divide
     ``sim_steps_per_opt_step``."""
@@ -230,6 +235,11 @@ class NavTrainConfig:
         if not self.freeze_loco and self.sim_steps_per_opt_step % self.loco_sim_steps_per_opt_step:
             raise ValueError(f"loco_sim_steps_per_opt_step ({self.loco_sim_steps_per_opt_step}) must divide "
                              f"sim_steps_per_opt_step ({self.sim_steps_per_opt_step})")
+        if self.freeze_nav and self.freeze_loco:
+            raise ValueError("--freeze-nav trains only the locomotion policy: add --no-freeze-loco")
+        if self.freeze_nav and self.init_checkpoint in (None, "none"):
+            raise ValueError("--freeze-nav keeps the navigation policy as loaded: give --init-checkpoint (default or a "
+                             "path); a fresh network would only stand still")
         if self.loco_anchor_weight < 0:
             raise ValueError(f"loco_anchor_weight must be >= 0, got {self.loco_anchor_weight}")
 

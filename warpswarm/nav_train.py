@@ -174,7 +174,8 @@ class NavTrainer:
                 guided = guided + changed_targets(guided_target, target).float().mean()
                 target = guided_target
             targets.append(torch.cat([target, torch.zeros(self.n, 1, device=self.device)], dim=-1))
-            out, drv.hidden = self.policy(depth, obs, drv.hidden)
+            with torch.set_grad_enabled(not self.cfg.freeze_nav):
+                out, drv.hidden = self.policy(depth, obs, drv.hidden)
             cmd = nav_command(out, drv.robot.yaw, drv.max_speed, max_yaw_rate=self.cfg.max_yaw_rate,
                               max_heading_offset=self.cfg.max_heading_offset)
             zeros = torch.zeros(self.n, 1, device=self.device)
@@ -204,15 +205,20 @@ class NavTrainer:
         pos[..., 2] = 0.0  # the point mass moves in the ground plane
         self.surrogate.set_episode(positions=pos, initial_velocity=self.v_lag, command_history=self.cmd_history,
                                    delay=self.delay, alpha=self.alpha, target_velocity=w["targets"])
-        out = self.surrogate(cmd, heading)
-        result = self.registry(out)
-        self.optimizer.zero_grad(set_to_none=True)
-        result.total.backward()
-        if self.world_size > 1:
-            average_gradients(self.policy, self.world_size)
-        grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
-        guard = self.guard.step(self.optimizer, result.total, per_robot=[w["positions"].transpose(0, 1)])
-        self.scheduler.step()
+        with torch.set_grad_enabled(not self.cfg.freeze_nav):
+            out = self.surrogate(cmd, heading)
+            result = self.registry(out)
+        if self.cfg.freeze_nav:  # only the locomotion policy trains (in the rollout); the guard still finds bad robots
+            grad_norm = torch.zeros(())
+            guard = self.guard.check(result.total, per_robot=[w["positions"].transpose(0, 1)], parameters=())
+        else:
+            self.optimizer.zero_grad(set_to_none=True)
+            result.total.backward()
+            if self.world_size > 1:
+                average_gradients(self.policy, self.world_size)
+            grad_norm = torch.nn.utils.clip_grad_norm_(self.policy.parameters(), GRAD_CLIP)
+            guard = self.guard.step(self.optimizer, result.total, per_robot=[w["positions"].transpose(0, 1)])
+            self.scheduler.step()
         # carry the point mass's lag state and command history into the next window (detached)
         self.v_lag = out.velocities[-1].detach().clone()
         self.cmd_history = cmd[-2:].detach().clone()
