@@ -125,3 +125,50 @@ def test_eval_fails_cleanly(tmp_path, args, message, capsys):
     assert rc == 2
     assert message in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_geodesic_controller_walks_round_a_wall_met_head_on():
+    """The privileged reference: a robot whose straight line to its goal meets the circular fence between the exits
+    is sent along the wall (its command turns away from the straight target by more than 30 degrees), while one whose
+    line runs through an exit keeps the straight target; flocking gets the guided target too."""
+    import dataclasses
+
+    from warpswarm.baselines import GeodesicController, StraightController
+    from warpswarm.scenes import find_scene, load_scene
+    from warpswarm.world import SwarmWorld
+
+    w = SwarmWorld(load_scene(find_scene("circular_fence")), robots_per_env=2, device="cpu")
+    ctrl = make_controller("geodesic", w)
+    assert isinstance(ctrl, GeodesicController) and isinstance(ctrl.inner, StraightController)
+    assert isinstance(make_controller("geodesic_flocking", w).inner, FlockingController)
+    w.group[:] = 0
+    pos = np.array([[3.0, 0.0, 0.3], [3.0, -2.9, 0.3]])  # line blocked between the exits / through the -30 deg exit
+    target = np.array([[1.0, 0.0], [1.0, 0.0]])
+    inp = ControllerInput(pos=pos, vel=np.zeros((2, 2)), yaw=np.zeros(2), target_vel=target,
+                          max_speed=np.ones(2), robot_env=np.zeros(2, dtype=int), active=np.ones(2, dtype=bool),
+                          goal_xy=np.array([[8.0, 0.0], [8.0, -2.9]]))
+    v, heading = ctrl(inp)
+    turn = np.degrees(np.abs(np.arctan2(v[:, 1], v[:, 0])))
+    assert turn[0] > 30.0 and turn[1] < 1.0, turn
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 1.0, atol=1e-5)
+    with pytest.raises(ValueError, match="goal"):
+        ctrl(dataclasses.replace(inp, goal_xy=None))
+
+
+def test_queue_controller_stops_behind_the_robot_ahead():
+    """Queueing: a robot with another 0.5 m straight ahead stops, one with it 1.1 m ahead walks at half speed, the
+    leader and a robot with its neighbour beside it (outside the cone) walk at full speed; a finished robot is
+    neither commanded nor waited for."""
+    from warpswarm.baselines import QueueController
+
+    pos = np.array([[0.0, 0.0, 0.3], [0.5, 0.0, 0.3], [1.6, 0.0, 0.3], [0.5, 3.0, 0.3], [0.5, 3.8, 0.3],
+                    [5.0, 5.0, 0.3], [5.6, 5.0, 0.3]])
+    n = len(pos)
+    active = np.ones(n, dtype=bool)
+    active[6] = False
+    inp = ControllerInput(pos=pos, vel=np.zeros((n, 2)), yaw=np.zeros(n), target_vel=np.tile([1.0, 0.0], (n, 1)),
+                          max_speed=np.ones(n), robot_env=np.zeros(n, dtype=int), active=active)
+    v, heading = QueueController()(inp)
+    np.testing.assert_allclose(v[:, 0], [0.0, 0.0 + (1.1 - 0.75) / 0.75, 1.0, 1.0, 1.0, 1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(v[:, 1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(heading, 0.0, atol=1e-12)

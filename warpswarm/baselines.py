@@ -10,6 +10,13 @@ headings; :class:`ControllerDriver` runs one in place of the navigation policy a
   states of the robots of the same environment) plus goal attraction and repulsion from the static geometry.
 - :class:`DepthBinController`: the depth image's 16 columns are split into angular bins; the nearest non-ground depth
   of each bin pushes the robot away along that bin's direction, added to the goal-directed velocity.
+- :class:`GeodesicController` (``geodesic``, ``geodesic_flocking``, ``geodesic_queue``): a privileged reference,
+  not a method of the paper: it knows the map and replaces the straight target velocity by the direction of the
+  shortest obstacle-free path to the goal region (:class:`warpswarm.guidance.GeodesicGuide`, keeping the side a
+  robot already walks round), then commands it straight, through flocking, or through :class:`QueueController`
+  (slow down and stop behind the robot ahead). It shows what the simulated legs and contacts let a swarm do when
+  every robot knows its way round (how many robots a fence's exits pass per second), apart from what a
+  camera-only policy learns.
 """
 
 from __future__ import annotations
@@ -47,6 +54,8 @@ class ControllerInput:
     robot_env: np.ndarray
     active: np.ndarray
     depth: np.ndarray | None = None
+    goal_xy: np.ndarray | None = None
+    """[n, 2] goal points [m] (environment frame), for the privileged :class:`GeodesicController`."""
 
 
 def _clip_speed(v: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
@@ -231,7 +240,85 @@ class DepthBinController:
         return v, _heading(inp.target_vel, inp.yaw)
 
 
-CONTROLLERS = ("straight", "flocking", "depth_bins")
+@dataclass(frozen=True, kw_only=True)
+class QueueConfig:
+    """Gains of :class:`QueueController`."""
+
+    stop_distance: float = 0.75
+    """Centre distance to the nearest robot ahead at which a robot stops [m] (a Go2 is ~0.7 m long)."""
+    slow_distance: float = 1.5
+    """Centre distance from which it slows down, linearly to the stop [m]."""
+    cone_deg: float = 35.0
+    """Half angle of the cone about the target direction in which a robot counts as ahead [deg]."""
+
+
+class QueueController:
+    """Queue behind the robot ahead: the target velocity, scaled down to zero as the nearest robot of the same
+    environment inside a cone about the target direction comes within ``stop_distance`` (true neighbour states).
+
+    Args:
+        config: distances and cone (default :class:`QueueConfig`).
+    """
+
+    needs_depth = False
+
+    def __init__(self, config: QueueConfig | None = None) -> None:
+        self.cfg = config or QueueConfig()
+
+    def __call__(self, inp: ControllerInput) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (velocity [n, 2] world frame [m/s], heading [n] [rad])."""
+        c = self.cfg
+        p = inp.pos[:, :2].astype(np.float64)
+        target = _clip_speed(inp.target_vel, inp.max_speed)
+        unit = target / np.maximum(np.linalg.norm(target, axis=-1, keepdims=True), 1e-9)
+        rel = p[None, :, :] - p[:, None, :]  # [i, j] = p_j - p_i
+        dist = np.linalg.norm(rel, axis=-1)
+        n = p.shape[0]
+        mates = (inp.robot_env[:, None] == inp.robot_env[None, :]) & inp.active[None, :] & ~np.eye(n, dtype=bool)
+        ahead = mates & ((rel * unit[:, None, :]).sum(-1) > math.cos(math.radians(c.cone_deg)) * dist)
+        free = np.where(ahead, dist, np.inf).min(axis=1)
+        scale = np.clip((free - c.stop_distance) / (c.slow_distance - c.stop_distance), 0.0, 1.0)
+        v = np.where(inp.active[:, None], target * scale[:, None], 0.0)
+        return v, _heading(target, inp.yaw)
+
+
+class GeodesicController:
+    """Privileged map-aware reference: the shortest-path target velocity, then an inner controller.
+
+    Where a robot's straight line to its goal is blocked, its target velocity becomes the direction of the shortest
+    obstacle-free path to its goal region at the same speed (``--target-guidance committed`` of navigation training:
+    a robot already walking round one side keeps it). The inner controller (straight or flocking) then turns that
+    target into the command.
+
+    Args:
+        world: the swarm (its scenes, spawn groups and layout).
+        inner: the controller that receives the guided target velocity.
+    """
+
+    def __init__(self, world, inner) -> None:
+        from warpswarm.guidance import GeodesicGuide
+
+        self.world = world
+        self.inner = inner
+        self.needs_depth = getattr(inner, "needs_depth", False)
+        self.guide = GeodesicGuide(world.scenes, world.layout.robots_per_env, "cpu")
+
+    def __call__(self, inp: ControllerInput) -> tuple[np.ndarray, np.ndarray]:
+        """Returns (velocity [n, 2] world frame [m/s], heading [n] [rad])."""
+        import dataclasses
+
+        if inp.goal_xy is None:
+            raise ValueError("GeodesicController needs the goal points (ControllerInput.goal_xy)")
+        self.guide.set_groups(self.world.group)  # resets may have changed a robot's spawn group
+        f32 = torch.float32
+        guided = self.guide.target_velocity(torch.as_tensor(inp.pos[:, :2], dtype=f32),
+                                            torch.as_tensor(inp.target_vel, dtype=f32),
+                                            torch.as_tensor(inp.goal_xy, dtype=f32),
+                                            torch.as_tensor(inp.vel, dtype=f32))
+        return self.inner(dataclasses.replace(inp, target_vel=guided.numpy().astype(np.float64)))
+
+
+CONTROLLERS = ("straight", "flocking", "depth_bins", "queue", "geodesic", "geodesic_flocking", "geodesic_queue")
 """Names accepted by :func:`make_controller`."""
 
 
@@ -243,6 +330,11 @@ def make_controller(name: str, world):
     """
     if name == "straight":
         return StraightController()
+    if name == "queue":
+        return QueueController()
+    if name in ("geodesic", "geodesic_flocking", "geodesic_queue"):
+        return GeodesicController(world, make_controller(name.removeprefix("geodesic_") if "_" in name
+                                                         else "straight", world))
     if name == "flocking":
         from warpswarm.nav_train import scene_obstacles_xy
 
@@ -298,7 +390,7 @@ class ControllerDriver(PolicyDriver):
             pos=r.pos.cpu().numpy().astype(np.float64), vel=r.lin_vel[:, :2].cpu().numpy().astype(np.float64),
             yaw=r.yaw.cpu().numpy().astype(np.float64), target_vel=self.target_velocity().cpu().numpy(),
             max_speed=self.max_speed.cpu().numpy().astype(np.float64), robot_env=self.world.layout.robot_env,
-            active=self.active, depth=depth)
+            active=self.active, depth=depth, goal_xy=self.goal_xy.cpu().numpy().astype(np.float64))
 
     def straight_command(self) -> None:
         """Run the controller and set the velocity, heading and yaw-rate commands (called at 15 Hz by ``act``)."""

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """Swarm navigation evaluation: ``python train/eval.py --scene circular_fence --n 24 --policy CKPT --json out.json
---plot out.png`` (or ``--controller flocking|depth_bins|straight``).
+--plot out.png`` (or ``--controller NAME``, one of :data:`warpswarm.baselines.CONTROLLERS`).
 
 The scene runs to its horizon (or ``--seconds``). ``--seeds K`` runs K independent episodes side by side as K
 environments of one world; environment ``e`` samples its spawns and goals with the generator ``(seed, e)``, so seed
@@ -457,7 +457,9 @@ def main(argv: list[str] | None = None) -> int:
     method = parser.add_mutually_exclusive_group()
     method.add_argument("--policy", default=None,
                         help="navigation checkpoint (default, without --controller: the committed policy)")
-    method.add_argument("--controller", default=None, help="baseline: straight, flocking or depth_bins")
+    method.add_argument("--controller", default=None,
+                        help="baseline: straight, flocking, depth_bins or queue; or the privileged, map-aware "
+                             "references geodesic, geodesic_flocking and geodesic_queue (shortest-path targets)")
     method.add_argument("--ppo", default=None,
                         help="PPO baseline checkpoint (train/ppo.py: runs/NAME/checkpoints/model_latest.pt)")
     parser.add_argument("--loco", default="default",
