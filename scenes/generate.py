@@ -260,6 +260,20 @@ def ring_exits_skew() -> Scene:
                       "a 3.2 m wall between them, off the ring's axis")
 
 
+def open_field() -> Scene:
+    """No obstacles: robots walk 20 m across open ground (locomotion at the navigation policy's speeds)."""
+    return Scene(
+        name="open_field",
+        description="Open ground (a training scene, not in the paper): robots start at random in a 12 x 12 m square, "
+                    "at least 0.7 m apart, and walk to the point straight ahead on a finish line 16 m beyond it, with "
+                    "no obstacles. Beside a crowded scene (--scene circular_fence,open_field) it keeps a locomotion "
+                    "fine-tune (--freeze-nav --no-freeze-loco) walking at the navigation policy's full speeds.",
+        obstacles=(),
+        spawns=(SpawnRegion(name="start", area=rect(0.0, 0.0, 6.0, 6.0), goal="finish"),),
+        goals=(GoalRegion(name="finish", area=rect(22.0, 0.0, 2.0, 12.0), goal_point="nearest"),),
+        horizon=20.0, target_speed=1.0, max_robots=96, default_robots=96)
+
+
 def maze() -> Scene:
     """Up to 512 robots queue on the right and cross fence-enclosed intersecting paths to a finish line."""
     width = 6.0  # half width of the fenced corridor [m]
@@ -533,6 +547,7 @@ SCENES: dict[str, Callable[[], Scene]] = {
     "ring_exits_wide": ring_exits_wide,
     "ring_exits_skew": ring_exits_skew,
     "maze": maze,
+    "open_field": open_field,
     "position_exchange": position_exchange,
     "fence_exit_radial": fence_exit_radial,
     "cylinder_crossing": cylinder_crossing,
