@@ -287,8 +287,8 @@ class GeodesicController:
 
     Where a robot's straight line to its goal is blocked, its target velocity becomes the direction of the shortest
     obstacle-free path to its goal region at the same speed (``--target-guidance committed`` of navigation training:
-    a robot already walking round one side keeps it). The inner controller (straight or flocking) then turns that
-    target into the command.
+    a robot already walking round one side keeps it). The inner controller (straight, flocking or queue) then turns
+    that target into the command.
 
     Args:
         world: the swarm (its scenes, spawn groups and layout).
@@ -332,9 +332,9 @@ def make_controller(name: str, world):
         return StraightController()
     if name == "queue":
         return QueueController()
-    if name in ("geodesic", "geodesic_flocking", "geodesic_queue"):
-        return GeodesicController(world, make_controller(name.removeprefix("geodesic_") if "_" in name
-                                                         else "straight", world))
+    inner = {"geodesic": "straight", "geodesic_flocking": "flocking", "geodesic_queue": "queue"}.get(name)
+    if inner is not None:
+        return GeodesicController(world, make_controller(inner, world))
     if name == "flocking":
         from warpswarm.nav_train import scene_obstacles_xy
 
