@@ -4,7 +4,9 @@ of the scene with spawns, goals and robot tracks.
 
 ``python -m warpswarm.record --scene circular_fence --n 24 --seconds 5 --usd out.usda --png out.png``
 records robots driven by the navigation + locomotion policies when checkpoints are given (``--nav``, ``--loco``),
-else robots holding their stance (a quick way to inspect a scene's spawns and geometry).
+by a baseline or reference controller walked by the locomotion policy (``--controller NAME``, one of
+:data:`warpswarm.baselines.CONTROLLERS`), else robots holding their stance (a quick way to inspect a scene's spawns
+and geometry).
 """
 
 from __future__ import annotations
@@ -72,13 +74,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--usd", default=None, help="write the rollout to this USD file")
     parser.add_argument("--png", default=None, help="write a top-down PNG with tracks")
-    parser.add_argument("--nav", default=None, help="navigation checkpoint (default: stance only)")
-    parser.add_argument("--loco", default=None, help="locomotion checkpoint")
+    method = parser.add_mutually_exclusive_group()
+    method.add_argument("--nav", default=None, help="navigation checkpoint (default: stance only)")
+    method.add_argument("--controller", default=None,
+                        help="drive the robots by this baseline or reference controller instead (train/eval.py's "
+                             "--controller names), walked by the locomotion policy")
+    parser.add_argument("--loco", default=None, help="locomotion checkpoint (default with --nav or --controller: "
+                                                     "the committed one)")
     parser.add_argument("--device", default=None)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.usd is None and args.png is None:
         parser.error("give --usd and/or --png")
+    from warpswarm.baselines import CONTROLLERS
+
+    if args.controller is not None and args.controller not in CONTROLLERS:
+        parser.error(f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLERS)}")
 
     import warp as wp
 
@@ -94,13 +105,24 @@ def main(argv: list[str] | None = None) -> int:
     except (SceneError, WorldError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    from warpswarm.runs import RunError
+
     driver = None
-    if args.nav or args.loco:
+    if args.controller:
+        from warpswarm.baselines import ControllerDriver, make_controller
+        from warpswarm.checkpoints import load_loco_policy
+
+        try:
+            driver = ControllerDriver(world, make_controller(args.controller, world), loco=load_loco_policy(args.loco))
+        except (FileNotFoundError, RunError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    elif args.nav or args.loco:
         from warpswarm.rollout import PolicyDriver
 
         try:
             driver = PolicyDriver.from_checkpoints(world, nav=args.nav, loco=args.loco)
-        except FileNotFoundError as e:
+        except (FileNotFoundError, RunError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
     rec = Recorder(world, args.usd)
