@@ -156,9 +156,9 @@ def test_geodesic_controller_walks_round_a_wall_met_head_on():
 
 
 def test_queue_controller_stops_behind_the_robot_ahead():
-    """Queueing: a robot with another 0.5 m straight ahead stops, one with it 1.1 m ahead walks at half speed, the
-    leader and a robot with its neighbour beside it (outside the cone) walk at full speed; a finished robot is
-    neither commanded nor waited for."""
+    """Queueing: a robot with another 0.5 m straight ahead stops, one with it 1.1 m ahead walks at (1.1 - 0.75) / 0.75
+    of full speed (the linear ramp from 1.5 m to 0.75 m), the leader and a robot with its neighbour beside it
+    (outside the cone) walk at full speed; a finished robot is neither commanded nor waited for."""
     from warpswarm.baselines import QueueController
 
     pos = np.array([[0.0, 0.0, 0.3], [0.5, 0.0, 0.3], [1.6, 0.0, 0.3], [0.5, 3.0, 0.3], [0.5, 3.8, 0.3],
@@ -169,6 +169,6 @@ def test_queue_controller_stops_behind_the_robot_ahead():
     inp = ControllerInput(pos=pos, vel=np.zeros((n, 2)), yaw=np.zeros(n), target_vel=np.tile([1.0, 0.0], (n, 1)),
                           max_speed=np.ones(n), robot_env=np.zeros(n, dtype=int), active=active)
     v, heading = QueueController()(inp)
-    np.testing.assert_allclose(v[:, 0], [0.0, 0.0 + (1.1 - 0.75) / 0.75, 1.0, 1.0, 1.0, 1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(v[:, 0], [0.0, (1.1 - 0.75) / 0.75, 1.0, 1.0, 1.0, 1.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(v[:, 1], 0.0, atol=1e-12)
     np.testing.assert_allclose(heading, 0.0, atol=1e-12)

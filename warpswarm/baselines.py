@@ -58,6 +58,12 @@ class ControllerInput:
     """[n, 2] goal points [m] (environment frame), for the privileged :class:`GeodesicController`."""
 
 
+def _mates(inp: ControllerInput) -> np.ndarray:
+    """[n, n] bool: robot j is a neighbour robot i may react to (same environment, still navigating, not i)."""
+    n = inp.pos.shape[0]
+    return (inp.robot_env[:, None] == inp.robot_env[None, :]) & inp.active[None, :] & ~np.eye(n, dtype=bool)
+
+
 def _clip_speed(v: np.ndarray, max_speed: np.ndarray) -> np.ndarray:
     speed = np.linalg.norm(v, axis=-1, keepdims=True)
     return v * np.minimum(1.0, max_speed[:, None] / np.maximum(speed, 1e-9))
@@ -129,7 +135,7 @@ class FlockingController:
         n = p.shape[0]
         delta = p[:, None, :] - p[None, :, :]  # [i, j] = p_i - p_j
         dist = np.linalg.norm(delta, axis=-1)
-        mates = (inp.robot_env[:, None] == inp.robot_env[None, :]) & inp.active[None, :] & ~np.eye(n, dtype=bool)
+        mates = _mates(inp)
         near = mates & (dist < c.neighbour_radius)
         close = mates & (dist < c.separation_radius)
         # separation: linear ramp from 0 at separation_radius to 1 at contact (2 r), along p_i - p_j
@@ -273,9 +279,7 @@ class QueueController:
         unit = target / np.maximum(np.linalg.norm(target, axis=-1, keepdims=True), 1e-9)
         rel = p[None, :, :] - p[:, None, :]  # [i, j] = p_j - p_i
         dist = np.linalg.norm(rel, axis=-1)
-        n = p.shape[0]
-        mates = (inp.robot_env[:, None] == inp.robot_env[None, :]) & inp.active[None, :] & ~np.eye(n, dtype=bool)
-        ahead = mates & ((rel * unit[:, None, :]).sum(-1) > math.cos(math.radians(c.cone_deg)) * dist)
+        ahead = _mates(inp) & ((rel * unit[:, None, :]).sum(-1) > math.cos(math.radians(c.cone_deg)) * dist)
         free = np.where(ahead, dist, np.inf).min(axis=1)
         scale = np.clip((free - c.stop_distance) / (c.slow_distance - c.stop_distance), 0.0, 1.0)
         v = np.where(inp.active[:, None], target * scale[:, None], 0.0)
@@ -322,12 +326,19 @@ CONTROLLERS = ("straight", "flocking", "depth_bins", "queue", "geodesic", "geode
 """Names accepted by :func:`make_controller`."""
 
 
+def check_controller_name(name: str) -> None:
+    """Raise ``ValueError`` naming :data:`CONTROLLERS` unless ``name`` is one of them (before any world is built)."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+
+
 def make_controller(name: str, world):
     """The named controller for ``world`` (obstacles from its scenes).
 
     Raises:
         ValueError: unknown name (the message lists :data:`CONTROLLERS`).
     """
+    check_controller_name(name)
     if name == "straight":
         return StraightController()
     if name == "queue":
@@ -340,9 +351,7 @@ def make_controller(name: str, world):
 
         geometry = [scene_obstacles_xy(s) for s in world.scenes]
         return FlockingController([g[0] for g in geometry], [g[1] for g in geometry])
-    if name == "depth_bins":
-        return DepthBinController()
-    raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+    return DepthBinController()
 
 
 class ControllerDriver(PolicyDriver):

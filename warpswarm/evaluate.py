@@ -294,7 +294,7 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
         EvalError: unknown scene or controller, too many robots, missing checkpoint, or both/neither of ``policy``
             and ``controller`` given (neither runs the straight target velocity).
     """
-    from warpswarm.baselines import CONTROLLERS, ControllerDriver, make_controller
+    from warpswarm.baselines import ControllerDriver, check_controller_name, make_controller
     from warpswarm.rollout import PolicyDriver
     from warpswarm.runs import CheckpointNotFoundError
     from warpswarm.scenes import SceneError, find_scene, load_scene
@@ -302,8 +302,11 @@ def evaluate(scene_name: str, n: int, *, policy: str | None = None, controller: 
 
     if sum(x is not None for x in (policy, controller, ppo)) > 1:
         raise EvalError("give one of a navigation policy, a PPO checkpoint or a controller")
-    if controller is not None and controller not in CONTROLLERS:
-        raise EvalError(f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    if controller is not None:
+        try:
+            check_controller_name(controller)
+        except ValueError as e:
+            raise EvalError(str(e)) from None
     if finished not in FINISHED_MODES:
         raise EvalError(f"unknown finished mode {finished!r}; choose one of {', '.join(FINISHED_MODES)}")
     if seeds < 1 or n < 1:

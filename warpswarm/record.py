@@ -86,10 +86,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.usd is None and args.png is None:
         parser.error("give --usd and/or --png")
-    from warpswarm.baselines import CONTROLLERS
+    from warpswarm.baselines import check_controller_name
 
-    if args.controller is not None and args.controller not in CONTROLLERS:
-        parser.error(f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    if args.controller is not None:
+        try:
+            check_controller_name(args.controller)
+        except ValueError as e:
+            parser.error(str(e))
 
     import warp as wp
 
@@ -108,23 +111,19 @@ def main(argv: list[str] | None = None) -> int:
     from warpswarm.runs import RunError
 
     driver = None
-    if args.controller:
-        from warpswarm.baselines import ControllerDriver, make_controller
-        from warpswarm.checkpoints import load_loco_policy
+    try:
+        if args.controller:
+            from warpswarm.baselines import ControllerDriver, make_controller
+            from warpswarm.checkpoints import load_loco_policy
 
-        try:
             driver = ControllerDriver(world, make_controller(args.controller, world), loco=load_loco_policy(args.loco))
-        except (FileNotFoundError, RunError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-    elif args.nav or args.loco:
-        from warpswarm.rollout import PolicyDriver
+        elif args.nav or args.loco:
+            from warpswarm.rollout import PolicyDriver
 
-        try:
             driver = PolicyDriver.from_checkpoints(world, nav=args.nav, loco=args.loco)
-        except (FileNotFoundError, RunError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+    except (FileNotFoundError, RunError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     rec = Recorder(world, args.usd)
     frames = int(round(args.seconds / CONTROL_DT))
     from tqdm import tqdm
