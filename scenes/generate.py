@@ -274,6 +274,23 @@ def open_field() -> Scene:
         horizon=20.0, target_speed=1.0, max_robots=96, default_robots=96)
 
 
+def doorway() -> Scene:
+    """One 2 m exit in a straight fence: how many robots per second a single exit of the circular fence passes."""
+    half_gap, half_length = 1.0, 8.0
+    return Scene(
+        name="doorway",
+        description="One 2 m exit (a probe, not in the paper): a straight 16 m fence along x = 0 with a 2 m opening "
+                    "at y = 0 (1.94 m clear between the fence's ends; the circular fence's exits are 1.93 m clear); robots start at random in the 7 x 7 m square behind it (x from -8 to -1 m), at least "
+                    "0.7 m apart, the circular fence's density at 96 robots when 48 stand there, and all steer to the "
+                    "point 3 m beyond the opening. Measures a single exit's throughput (benchmarks/exit_flow.py): "
+                    "the circular fence's 95 % out in 36 s needs about 1.6 robots/s through each of its two 2 m exits.",
+        obstacles=(wall("Fence/left", (0.0, half_gap), (0.0, half_length)),
+                   wall("Fence/right", (0.0, -half_length), (0.0, -half_gap))),
+        spawns=(SpawnRegion(name="behind", area=rect(-4.5, 0.0, 3.5, 3.5), goal="beyond"),),
+        goals=(GoalRegion(name="beyond", area=rect(3.0, 0.0, 1.0, 3.0), goal_point="center"),),
+        horizon=36.0, target_speed=1.0, max_robots=48, default_robots=48)
+
+
 def maze() -> Scene:
     """Up to 512 robots queue on the right and cross fence-enclosed intersecting paths to a finish line."""
     width = 6.0  # half width of the fenced corridor [m]
@@ -548,6 +565,7 @@ SCENES: dict[str, Callable[[], Scene]] = {
     "ring_exits_skew": ring_exits_skew,
     "maze": maze,
     "open_field": open_field,
+    "doorway": doorway,
     "position_exchange": position_exchange,
     "fence_exit_radial": fence_exit_radial,
     "cylinder_crossing": cylinder_crossing,
