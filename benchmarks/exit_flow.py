@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from warpswarm.plots import save_figure
+        from warpswarm.plots import finish_figure
 
         fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4.0))
         t = np.sort(cross_time[crossed])
@@ -176,11 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         ax1.plot(tr, [r["speed_mean"] for r in rows], label="realised (mean)")
         ax1.set(xlabel="time [s]", ylabel="planar speed [m/s]", title="robots not yet through")
         ax1.legend(fontsize=8)
-        for ax in (ax0, ax1):
-            ax.grid(alpha=0.3)
-        fig.suptitle(f"doorway, {method}, seed {args.seed}", fontsize=9)
-        fig.tight_layout()
-        save_figure(fig, args.plot)
+        finish_figure(fig, (ax0, ax1), f"doorway, {method}, seed {args.seed}", args.plot)
     return 0
 
 

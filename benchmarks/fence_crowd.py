@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from warpswarm.plots import save_figure
+        from warpswarm.plots import finish_figure
 
         t = [r["t_s"] for r in rows]
         fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(16, 4.0), gridspec_kw={"width_ratios": [1, 1, 1.1]})
@@ -278,11 +278,7 @@ def main(argv: list[str] | None = None) -> int:
                              label=f"{o}, line {'blocked' if b else 'clear'} ({int(sel.sum())})")
         ax2.set(xlabel="x [m]", ylabel="y [m]", title="spawns by outcome (goal straight ahead, +x)", aspect="equal")
         ax2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-        for ax in (ax0, ax1, ax2):
-            ax.grid(alpha=0.3)
-        fig.suptitle(f"circular fence, {args.n} robots, policy {args.policy}", fontsize=9)
-        fig.tight_layout()
-        save_figure(fig, args.plot)
+        finish_figure(fig, (ax0, ax1, ax2), f"circular fence, {args.n} robots, policy {args.policy}", args.plot)
     return 0
 
 

@@ -47,8 +47,9 @@ def test_doorway_scene_has_one_2m_exit_and_the_goal_beyond_it():
 
 
 def test_a_short_episode_writes_the_flow_record(flow, tmp_path):
-    out = tmp_path / "flow.json"
-    assert flow.main(["--n", "3", "--seconds", "1", "--device", "cpu", "--json", str(out)]) == 0
+    out, png = tmp_path / "flow.json", tmp_path / "flow.png"
+    assert flow.main(["--n", "3", "--seconds", "1", "--device", "cpu", "--json", str(out), "--plot", str(png)]) == 0
+    assert png.stat().st_size > 0
     result = json.loads(out.read_text())
     assert sum(result["outcomes"].values()) == 3
     assert result["config"]["method"] == "policy:default" and result["config"]["finished"] == "walk_on"

@@ -44,6 +44,15 @@ def robot_steps(rows: list[dict], config: dict | None = None) -> np.ndarray:
     return np.cumsum(rate * dt)
 
 
+def finish_figure(fig, axes, title: str, path: str | Path) -> Path:
+    """Grid every axis in ``axes``, put ``title`` over the figure, lay it out and save it (:func:`save_figure`)."""
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Save a matplotlib figure through a temporary file and a rename (never a half-written PNG), close it and
     return the path; the folder is created."""
