@@ -12,9 +12,9 @@ queued at the exit within a few seconds. Robots that reach the goal region walk 
 --finished walk_on``), so the finished do not block the way out.
 
 Records each robot's first crossing of the fence line (x >= 0), the crossing rate between the 10th and 90th
-percentile of the crossing times (as ``benchmarks/fence_crowd.py`` per exit) and the most crossings in any window of
-``--window`` s, the episode's outcomes, and at every navigation step (15 Hz) the commanded and realised planar speed
-of the robots not yet through. The plot shows the cumulative crossings against the 1.6 robots/s the fence needs, and
+percentile of the crossing times (:func:`warpswarm.metrics.crossing_rate_p10_p90`, as ``benchmarks/fence_crowd.py``
+per exit) and the most crossings in any window of ``--window`` s, the episode's outcomes, and at every navigation
+step (15 Hz) the commanded and realised planar speed of the robots not yet through. The plot shows the cumulative crossings against the 1.6 robots/s the fence needs, and
 the two speeds.
 """
 
@@ -28,19 +28,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from warpswarm.metrics import crossing_rate_p10_p90  # noqa: E402  (numpy only)
+
 SCENE = "doorway"
 LINE_X = 0.0  # [m] the fence line of the doorway scene
 FENCE_NEEDS = 1.6  # [robots/s] per exit for 95 % of 96 out of the circular fence within 36 s (README, session 37)
-
-
-def rate_p10_p90(times: np.ndarray) -> float | None:
-    """Crossings per second between the 10th and the 90th percentile of the crossing ``times`` [s] (NaN: never
-    crossed, ignored): 80 % of the crossings over that span; ``None`` for fewer than 5 crossings or a zero span."""
-    t = np.sort(np.asarray(times, dtype=float)[np.isfinite(times)])
-    if len(t) < 5:
-        return None
-    lo, hi = np.percentile(t, [10, 90])
-    return float(0.8 * len(t) / (hi - lo)) if hi > lo else None
 
 
 def best_window_rate(times: np.ndarray, window: float) -> float:
@@ -95,9 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-    policy = args.policy if args.controller is None else None
     try:
-        nav = load_nav_policy(policy or "default") if args.controller is None else None
+        nav = load_nav_policy(args.policy or "default") if args.controller is None else None
         loco = load_loco_policy(args.loco)
     except (CheckpointNotFoundError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -119,31 +110,26 @@ def main(argv: list[str] | None = None) -> int:
             rows.append({"t_s": round(driver.frame * CONTROL_DT, 4), "behind": int(behind.sum()),
                          "cmd_speed_mean": float(cmd.mean()), "speed_mean": float(vel.mean())})
 
-    if args.controller is None:
-        class Probe(PolicyDriver):
-            def navigation_command(self) -> None:
-                super().navigation_command()
-                probe(self)
+    class Probe(PolicyDriver if args.controller is None else ControllerDriver):
+        def navigation_command(self) -> None:
+            super().navigation_command()
+            probe(self)
 
+    if args.controller is None:
         driver = Probe(world, loco=loco, nav=nav, seed=args.seed)
     else:
-        class Probe(ControllerDriver):
-            def navigation_command(self) -> None:
-                super().navigation_command()
-                probe(self)
-
         driver = Probe(world, make_controller(args.controller, world), loco=loco, seed=args.seed)
     metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True, walk_on=True)
     summary = metrics[0].summary(metrics[0].proximity())
     crossed = np.isfinite(cross_time)
-    method = f"controller:{args.controller}" if args.controller else f"policy:{policy or 'default'}"
+    method = f"controller:{args.controller}" if args.controller else f"policy:{args.policy or 'default'}"
     result = {"config": {"scene": scene.name, "robots": args.n, "method": method, "loco": args.loco,
                          "seed": args.seed, "seconds": args.seconds, "substeps": args.substeps,
                          "device": str(world.device), "line_x_m": LINE_X, "window_s": args.window,
                          "finished": "walk_on"},
               "outcomes": summary["outcomes"], "crossed": int(crossed.sum()),
               "first_s": float(np.nanmin(cross_time)) if crossed.any() else None,
-              "rate_p10_p90_per_s": rate_p10_p90(cross_time),
+              "rate_p10_p90_per_s": crossing_rate_p10_p90(cross_time),
               "best_window_rate_per_s": best_window_rate(cross_time, args.window),
               "fence_needs_per_s": FENCE_NEEDS, "robot_collisions": summary.get("robot_collisions"),
               "crossing_s": [None if np.isnan(t) else round(float(t), 3) for t in cross_time], "rows": rows}

@@ -32,7 +32,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from warpswarm.scenes.geometry import wrap_angle  # noqa: E402  (numpy only; the heavy modules load in main)
+from warpswarm.metrics import crossing_rate_p10_p90  # noqa: E402  (numpy only; the heavy modules load in main)
+from warpswarm.scenes.geometry import wrap_angle  # noqa: E402
 
 ZONES = ("inside", "at_fence", "outside")
 """Robots still in the race by their distance r from the fence's centre: r < R - 1.5 m, R - 1.5 m <= r < R, r >= R."""
@@ -126,11 +127,7 @@ def exit_use(exit_index: np.ndarray, exit_time: np.ndarray, exits: np.ndarray,
         t = np.sort(exit_time[sel])
         row = {"angle_deg": round(float(np.degrees(phi)), 1), "robots": int(sel.sum()),
                "first_s": float(t[0]) if len(t) else None, "last_s": float(t[-1]) if len(t) else None,
-               "rate_p10_p90_per_s": None}
-        if len(t) >= 5:
-            lo, hi = np.percentile(t, [10, 90])
-            if hi > lo:
-                row["rate_p10_p90_per_s"] = float(0.8 * len(t) / (hi - lo))
+               "rate_p10_p90_per_s": crossing_rate_p10_p90(t)}
         for name, g in (groups or {}).items():
             row[name] = int((sel & g).sum())
         out.append(row)

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
-"""benchmarks/exit_flow.py: the crossing rates it reports and a short doorway episode."""
+"""benchmarks/exit_flow.py: the crossing rates it reports (one from :mod:`warpswarm.metrics`) and a short doorway
+episode."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 from scriptload import load_script
 
+from warpswarm.metrics import crossing_rate_p10_p90
 from warpswarm.scenes import find_scene, load_scene
 
 
@@ -17,12 +19,12 @@ def flow():
     return load_script("benchmarks/exit_flow.py")
 
 
-def test_rate_between_the_10th_and_90th_percentile(flow):
+def test_rate_between_the_10th_and_90th_percentile():
     t = np.concatenate([np.arange(1.0, 11.0), [np.nan, np.nan]])  # ten crossings 1..10 s, two robots never
     # 80 % of ten crossings between the 10th (1.9 s) and 90th (9.1 s) percentile
-    assert flow.rate_p10_p90(t) == pytest.approx(8.0 / 7.2)
-    assert flow.rate_p10_p90(np.array([1.0, 2.0, 3.0, 4.0])) is None  # too few
-    assert flow.rate_p10_p90(np.full(6, 5.0)) is None  # all at once: no span
+    assert crossing_rate_p10_p90(t) == pytest.approx(8.0 / 7.2)
+    assert crossing_rate_p10_p90(np.array([1.0, 2.0, 3.0, 4.0])) is None  # too few
+    assert crossing_rate_p10_p90(np.full(6, 5.0)) is None  # all at once: no span
 
 
 def test_best_window_rate_counts_the_densest_window(flow):

@@ -225,6 +225,17 @@ def _time_to_fraction(t: np.ndarray, share: np.ndarray, fraction: float) -> floa
     return float(t[hit[0]]) if hit.size else None
 
 
+def crossing_rate_p10_p90(times: np.ndarray) -> float | None:
+    """Crossings per second between the 10th and the 90th percentile of the crossing ``times`` [s] (NaN: never
+    crossed, ignored): 80 % of the crossings over that span; ``None`` for fewer than 5 crossings or a zero span.
+    The steady rate at which robots pass a line (an exit), without the first and the last stragglers."""
+    t = np.sort(np.asarray(times, dtype=float)[np.isfinite(times)])
+    if len(t) < 5:
+        return None
+    lo, hi = np.percentile(t, [10, 90])
+    return float(0.8 * len(t) / (hi - lo)) if hi > lo else None
+
+
 def participating(record: EpisodeRecord) -> np.ndarray:
     """[T, n] bool: the robot takes part in the proximity metrics (it has not succeeded yet)."""
     success, _ = event_frames(record)
