@@ -18,7 +18,8 @@ runs clear of the fence (through an exit, :func:`line_blocked`) or meets it betw
 policy adds to walking straight at the goal. The third panel maps the spawns by outcome. It also records which
 opening each robot first crossed the fence ring through and when (:func:`nearest_exit`), and per opening how many
 used it and at what rate (:func:`exit_use`): a policy that sends the robots between the exits all one way loads one
-exit and leaves the other idle.
+exit and leaves the other idle. Last, where each robot stands at the end, and for the timeouts whether that is at
+the fence between the exits (:func:`end_places`); the fourth panel draws each timeout's spawn-to-end arrow.
 """
 
 from __future__ import annotations
@@ -116,6 +117,21 @@ def nearest_exit(phi: np.ndarray, exits: np.ndarray) -> np.ndarray:
     return np.abs(wrap_angle(np.asarray(phi)[:, None] - np.asarray(exits)[None, :])).argmin(axis=1)
 
 
+def end_places(xy: np.ndarray, radius: float, exits: np.ndarray) -> dict:
+    """Where robots stand (``xy`` [k, 2]): within ``AT_FENCE_BAND`` of the fence ring inside it at a polar angle
+    between the first and the last opening (``exits``, sorted), within the band elsewhere, further in, or outside the
+    ring; and the
+    10/50/90th percentiles of their polar angles [deg] (``None`` without robots)."""
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    phi = np.arctan2(xy[:, 1], xy[:, 0])
+    band = (r >= radius - AT_FENCE_BAND) & (r < radius)
+    between = band & (phi > exits[0]) & (phi < exits[-1])
+    return {"at_fence_between_exits": int(between.sum()), "at_fence_elsewhere": int((band & ~between).sum()),
+            "inside": int((r < radius - AT_FENCE_BAND).sum()), "outside": int((r >= radius).sum()),
+            "polar_deg_p10_p50_p90": ([round(float(v), 1) for v in np.degrees(np.percentile(phi, [10, 50, 90]))]
+                                      if len(xy) else None)}
+
+
 def exit_use(exit_index: np.ndarray, exit_time: np.ndarray, exits: np.ndarray,
              groups: dict[str, np.ndarray] | None = None) -> list[dict]:
     """Per opening: how many robots first crossed the fence ring there, when the first and the last did, and the
@@ -144,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default=None)
     parser.add_argument("--max-speed", type=float, default=None,
                         help="every robot's maximum speed [m/s] (default: the scene's target speed, 1 m/s)")
+    parser.add_argument("--exits-at", type=float, default=None, metavar="DEG",
+                        help="build the fence with its exits centred at +-DEG from +x instead of the committed "
+                             "scene's +-30 (same radius, 2 m exits, spawns and goals)")
     parser.add_argument("--json", required=True)
     parser.add_argument("--plot", default=None)
     args = parser.parse_args(argv)
@@ -157,7 +176,16 @@ def main(argv: list[str] | None = None) -> int:
     from warpswarm.scenes import find_scene, load_scene
     from warpswarm.world import CONTROL_DT, SwarmWorld
 
-    scene = load_scene(find_scene("circular_fence"))
+    if args.exits_at is None:
+        scene = load_scene(find_scene("circular_fence"))
+    else:
+        from scenes.generate import circular_fence
+
+        try:
+            scene = circular_fence(exit_deg=args.exits_at)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     radius = fence_radius(scene)
     if not 1 <= args.n <= scene.max_robots:
         print(f"error: the circular fence spawns 1 to {scene.max_robots} robots, asked for {args.n}", file=sys.stderr)
@@ -181,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     exit_index = np.full(world.n_robots, -1)  # opening each robot first crossed the fence ring through (-1: not yet)
     exit_time = np.full(world.n_robots, np.nan)
+    end_xy = spawn_xy.copy()  # where each robot stands at its last navigation step
 
     class Probe(PolicyDriver):
         active = np.ones(world.n_robots, dtype=bool)
@@ -189,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         def navigation_command(self) -> None:
             super().navigation_command()
             xy_all = self.robot.pos[:, :2].cpu().numpy()
+            end_xy[:] = xy_all
             crossed = (np.hypot(xy_all[:, 0], xy_all[:, 1]) >= radius) & (exit_index < 0)
             if crossed.any():
                 exit_index[crossed] = nearest_exit(np.arctan2(xy_all[crossed, 1], xy_all[crossed, 0]), exits)
@@ -212,19 +242,22 @@ def main(argv: list[str] | None = None) -> int:
     use = exit_use(exit_index, exit_time, exits,
                    {"line_clear": ~blocked, "blocked_between_exits": blocked & between,
                     "blocked_beside_exits": blocked & ~between})
+    stuck = end_places(end_xy[outcome == "timeout"], radius, exits)
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
+                         "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at,
                          "device": str(world.device), "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
               "outcomes": summary["outcomes"],
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
                             "speed_mean": float(np.mean([r["speed_mean"] for r in later])),
                             **{z: float(np.mean([r[z] for r in later])) for z in ZONES}},
-              "by_straight_line": by_line, "exits": use, "line_margin_m": LINE_MARGIN,
+              "by_straight_line": by_line, "exits": use, "timeouts_end": stuck, "line_margin_m": LINE_MARGIN,
               "robots": [{"spawn_xy": [round(float(v), 3) for v in spawn_xy[i]], "line_blocked": bool(blocked[i]),
                           "line_meets_fence_between_exits": bool(blocked[i] and between[i]),
                           "outcome": str(outcome[i]), "exit": int(exit_index[i]),
-                          "exit_s": None if exit_index[i] < 0 else round(float(exit_time[i]), 3)}
+                          "exit_s": None if exit_index[i] < 0 else round(float(exit_time[i]), 3),
+                          "end_xy": [round(float(v), 3) for v in end_xy[i]]}
                          for i in range(world.n_robots)],
               "rows": rows}
     write_json_atomic(result, args.json)
@@ -239,6 +272,9 @@ def main(argv: list[str] | None = None) -> int:
         rate = "-" if e["rate_p10_p90_per_s"] is None else f"{e['rate_p10_p90_per_s']:.2f}"
         print(f"exit at {e['angle_deg']:+.0f} deg: {e['robots']} robots crossed ({e['blocked_between_exits']} whose "
               f"line meets the fence between the exits), {rate} robots/s between the 10th and 90th percentile")
+    print(f"timeouts at the end: {stuck['at_fence_between_exits']} within {AT_FENCE_BAND} m of the fence between the "
+          f"exits, {stuck['at_fence_elsewhere']} of it elsewhere, {stuck['inside']} further in, {stuck['outside']} "
+          f"outside it")
     if args.plot:
         import matplotlib
 
@@ -248,7 +284,8 @@ def main(argv: list[str] | None = None) -> int:
         from warpswarm.plots import finish_figure
 
         t = [r["t_s"] for r in rows]
-        fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(16, 4.0), gridspec_kw={"width_ratios": [1, 1, 1.1]})
+        fig, (ax0, ax1, ax2, ax3) = plt.subplots(1, 4, figsize=(21, 4.0),
+                                                 gridspec_kw={"width_ratios": [1, 1, 1.1, 0.8]})
         ax0.plot(t, [r["cmd_speed_mean"] for r in rows], label="commanded (mean)")
         ax0.fill_between(t, [r["cmd_speed_p10_p50_p90"][0] for r in rows],
                          [r["cmd_speed_p10_p50_p90"][2] for r in rows], alpha=0.2, label="commanded 10-90 %")
@@ -275,7 +312,20 @@ def main(argv: list[str] | None = None) -> int:
                              label=f"{o}, line {'blocked' if b else 'clear'} ({int(sel.sum())})")
         ax2.set(xlabel="x [m]", ylabel="y [m]", title="spawns by outcome (goal straight ahead, +x)", aspect="equal")
         ax2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-        finish_figure(fig, (ax0, ax1, ax2), f"circular fence, {args.n} robots, policy {args.policy}", args.plot)
+        for segment in scene.obstacles:
+            ax3.plot(segment.center[0], segment.center[1], "s", color="0.4", ms=2)
+        sel = outcome == "timeout"
+        ax3.quiver(spawn_xy[sel, 0], spawn_xy[sel, 1], end_xy[sel, 0] - spawn_xy[sel, 0],
+                   end_xy[sel, 1] - spawn_xy[sel, 1], angles="xy", scale_units="xy", scale=1.0, width=0.004,
+                   color="tab:orange", alpha=0.6)
+        ax3.plot(end_xy[sel, 0], end_xy[sel, 1], "o", color="tab:orange", ms=3, ls="none",
+                 label=f"timeout: spawn -> end ({int(sel.sum())})")
+        ax3.set(xlabel="x [m]", ylabel="y [m]", title=f"where the timeouts stand at {args.seconds:.0f} s",
+                aspect="equal")
+        ax3.legend(fontsize=7, loc="lower left")
+        layout = "" if args.exits_at is None else f", exits at +-{args.exits_at:g} deg"
+        finish_figure(fig, (ax0, ax1, ax2, ax3), f"circular fence{layout}, {args.n} robots, policy {args.policy}",
+                      args.plot)
     return 0
 
 

@@ -206,11 +206,21 @@ def fence_escape() -> Scene:
 # scalability scenes (Results, Fig. "Scalability analysis")
 
 
-def circular_fence() -> Scene:
-    """Robots leave an 11.8 m circular fence through two 2 m exits on one side and cross a finish line."""
+def circular_fence(*, exit_deg: float = 30.0) -> Scene:
+    """Robots leave an 11.8 m circular fence through two 2 m exits on one side and cross a finish line.
+
+    Args:
+        exit_deg: polar angle of the exits' centres, +-``exit_deg`` from +x [deg]. The paper does not give it; the
+            committed scene uses 30 (a 4.1 m fence piece between the exits). Other values build variants in memory
+            (``benchmarks/fence_crowd.py --exits-at``); they keep the scene's name, spawns and goals.
+    """
     radius = 5.9
     half_gap = math.asin(1.0 / radius)  # 2 m chord
-    gaps = [(-math.pi / 6, half_gap), (math.pi / 6, half_gap)]
+    if not math.degrees(half_gap) < exit_deg <= 90.0 - math.degrees(half_gap):
+        raise ValueError(f"exit_deg must leave fence between and beside the exits: "
+                         f"{math.degrees(half_gap):.1f} < exit_deg <= {90.0 - math.degrees(half_gap):.1f}, "
+                         f"got {exit_deg}")
+    gaps = [(-math.radians(exit_deg), half_gap), (math.radians(exit_deg), half_gap)]
     return Scene(
         name="circular_fence",
         description="Two-exit circular fence (paper Results, Fig. scalability A): robots start at random inside a "

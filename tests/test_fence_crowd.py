@@ -112,3 +112,43 @@ def test_a_short_episode_writes_the_exit_record(crowd, tmp_path):
     # nobody walks from r <= 5.5 m through the fence ring at 5.9 m in one second
     assert all(r["exit"] == -1 and r["exit_s"] is None for r in result["robots"])
     assert sum(e["robots"] for e in result["exits"]) == 0
+    # every robot ends within a second's walk of its spawn, and the timeouts' places add up to the timeouts
+    for r in result["robots"]:
+        assert np.hypot(*(np.array(r["end_xy"]) - r["spawn_xy"])) < 1.6
+    assert sum(v for k, v in result["timeouts_end"].items() if k != "polar_deg_p10_p50_p90") \
+        == result["outcomes"]["timeout"]
+
+
+def test_end_places_split_the_fence_band_between_and_beside_the_exits(crowd):
+    r = 5.9
+    exits = np.radians([-30.0, 30.0])
+    inner = r - crowd.AT_FENCE_BAND / 2
+    xy = np.array([[inner, 0.0],  # at the fence, polar angle 0: between the exits
+                   [inner * np.cos(np.radians(20)), inner * np.sin(np.radians(20))],  # between, near the +30 exit
+                   [inner * np.cos(np.radians(60)), inner * np.sin(np.radians(60))],  # at the fence beside the exits
+                   [0.0, 0.0], [1.0, 2.0]])  # further in
+    out = crowd.end_places(xy, r, exits)
+    assert (out["at_fence_between_exits"], out["at_fence_elsewhere"], out["inside"], out["outside"]) == (2, 1, 2, 0)
+    assert crowd.end_places(np.array([[7.0, 0.0]]), r, exits)["outside"] == 1
+    assert out["polar_deg_p10_p50_p90"][1] == pytest.approx(20.0, abs=0.1)
+    assert crowd.end_places(np.zeros((0, 2)), r, exits)["polar_deg_p10_p50_p90"] is None
+
+
+def test_exits_at_builds_the_fence_with_moved_exits(crowd, tmp_path, capsys):
+    import json
+
+    from scenes.generate import circular_fence
+
+    committed = load_scene(find_scene("circular_fence"))
+    moved = circular_fence(exit_deg=15.0)
+    np.testing.assert_allclose(np.degrees(crowd.exit_angles(moved)), [-15.0, 15.0], atol=1.0)
+    assert crowd.fence_radius(moved) == pytest.approx(crowd.fence_radius(committed), abs=0.01)  # segment chords
+    assert moved.spawns == committed.spawns and moved.goals == committed.goals
+    out = tmp_path / "moved.json"
+    assert crowd.main(["--n", "2", "--seconds", "0.2", "--device", "cpu", "--exits-at", "15",
+                       "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["config"]["exits_at_deg"] == 15.0
+    # exits that would overlap each other or wrap past the sides are refused, with nothing written
+    bad = tmp_path / "bad.json"
+    assert crowd.main(["--n", "2", "--exits-at", "5", "--json", str(bad)]) == 2
+    assert "exit_deg" in capsys.readouterr().err and not bad.exists()
