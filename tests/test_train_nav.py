@@ -163,6 +163,37 @@ def test_joint_locomotion_training_updates_both_policies():
     assert all(torch.equal(p, b) for p, b in zip(frozen.driver.loco.parameters(), before))
 
 
+def test_robots_in_contact_reads_mujoco_contacts_between_robots():
+    from warpswarm.joint_loco import robots_in_contact
+    from warpswarm.world import SwarmWorld
+
+    for spacing, touching in ((0.25, True), (1.0, False)):  # side by side 0.25 m apart the hips overlap
+        world = SwarmWorld(None, robots_per_env=2, grid_spacing=spacing, device="cpu", seed=0)
+        world.step()
+        assert robots_in_contact(world).tolist() == [touching, touching]
+
+
+@pytest.mark.parametrize("touched", [True, False])
+def test_skip_contact_leaves_touched_robots_out_of_the_locomotion_gradient(monkeypatch, touched):
+    """--loco-skip-contact: a robot that touched another robot in the window gives the locomotion policy no
+    gradient (here every robot is declared touched, or none); the others train as before."""
+    import warpswarm.joint_loco as joint_loco
+    from warpswarm.checkpoints import load_loco_policy
+    from warpswarm.nav_train import NavTrainer, build_scenes
+
+    monkeypatch.setattr(joint_loco, "robots_in_contact",
+                        lambda world: torch.full((world.n_robots,), touched, dtype=torch.bool))
+    cfg = NavTrainConfig(envs=1, robots_per_env=4, opt_steps=5, sim_steps_per_opt_step=20, scene="position_exchange",
+                         freeze_loco=False, freeze_nav=True, init_checkpoint="default", loco_skip_contact=True)
+    trainer = NavTrainer(cfg, build_scenes(cfg.scene, cfg.envs), "cpu", loco=load_loco_policy())
+    m = trainer.train_step()
+    assert m["loco/updates"] == 1.0 and m["loco/contact_excluded"] == float(touched)
+    grads = [p.grad for p in trainer.joint.policy.parameters()]
+    # the anchor term is zero at the start (policy = anchor), so with every robot touched nothing is left to train
+    norm = sum(float(g.norm()) for g in grads if g is not None)
+    assert (norm == 0.0) if touched else (norm > 0.0)
+
+
 def test_freeze_nav_trains_only_the_locomotion_policy():
     """--freeze-nav --no-freeze-loco: the locomotion policy takes its S_l steps in the navigation scene while the
     navigation policy, run without gradients, keeps every weight; the navigation losses are still reported."""

@@ -191,6 +191,11 @@ class NavTrainConfig:
     loco_anchor_weight: float = 100.0
     """With ``--no-freeze-loco``: weight of the squared joint-target distance to the policy the run started from
     [1/rad^2] (as ``LocoTrainConfig.anchor_weight``; 0 disables)."""
+    loco_skip_contact: bool = False
+    """With ``--no-freeze-loco``: leave out of the locomotion gradient every robot that touched another robot in
+    the window (a MuJoCo contact between their geoms at any frame; CPU backend). The single-body surrogate has no
+    other robots, so it cannot explain a window in which one pushed this robot; the robots still walk, and the
+    windows after a push (starting from the pushed state) still train."""
     loco_loss: LocoLossConfig = field(default_factory=lambda: LocoLossConfig(angular_velocity=0.01))
     """With ``--no-freeze-loco``: locomotion loss coefficients (the committed policy's: the paper's, α_ω = 0.01)."""
     loco_checkpoint: str | None = "default"

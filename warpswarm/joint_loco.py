@@ -23,6 +23,17 @@ from warpswarm.rollout import foot_positions
 from warpswarm.world import CONTROL_DT
 
 
+def robots_in_contact(world) -> torch.Tensor:
+    """[n] bool: robots with a geom touching (signed distance <= 0) a geom of another robot at the last physics
+    step (:meth:`warpswarm.world.SwarmWorld.robot_contacts`)."""
+    a, b, dist = world.robot_contacts()
+    out = torch.zeros(world.n_robots, dtype=torch.bool)
+    hit = dist <= 0.0
+    out[torch.as_tensor(a[hit], dtype=torch.long)] = True
+    out[torch.as_tensor(b[hit], dtype=torch.long)] = True
+    return out
+
+
 class JointLocoTraining:
     """Trains ``driver.loco`` from the frames of a navigation rollout.
 
@@ -54,6 +65,11 @@ class JointLocoTraining:
                                                                     eta_min=cfg.loco_lr_min)
         import dataclasses
 
+        self.skip_contact = bool(cfg.loco_skip_contact)
+        if self.skip_contact and self.world.backend != "mujoco_cpu":
+            from warpswarm.world import WorldError
+
+            raise WorldError("loco_skip_contact reads robot-robot contacts from MuJoCo's C engine: CPU backend only")
         self.swing_weight = cfg.loco_loss.swing
         loss = dataclasses.replace(cfg.loco_loss, swing=0.0)  # the swing term is evaluated on commanded feet
         self.registry = locomotion_loss_registry(loss)
@@ -69,6 +85,7 @@ class JointLocoTraining:
         self.snaps = [self._snapshot()]
         self.targets, self.contact, self.swing, self.foot_ref = [], [], [], []
         self.v_ref, self.yaw_ref, self.yaw_rate_ref, self.obs = [], [], [], []
+        self.touched = torch.zeros(self.world.n_robots, dtype=torch.bool, device=self.device)
 
     def _snapshot(self) -> dict[str, torch.Tensor]:
         from warpswarm.loco_train import robot_snapshot
@@ -104,6 +121,8 @@ class JointLocoTraining:
         self.foot_ref.append(drv.gait.swing_reference(hip_positions(r.pos, r.quat), r.lin_vel, self._v_world))
         self.swing.append(drv.gait.swing.float())
         self.snaps.append(self._snapshot())
+        if self.skip_contact:
+            self.touched |= robots_in_contact(self.world).to(self.device)
         if len(self.targets) == self.steps:
             self.history.append(self.update())
             self._clear()
@@ -118,6 +137,8 @@ class JointLocoTraining:
                  yaw_rate_ref=torch.stack(self.yaw_rate_ref))
         w, bad = sanitize_window(w)
         joint_target = torch.stack(self.targets)
+        if self.skip_contact:  # the touched robots' joint targets carry no gradient: no surrogate term trains on them
+            joint_target = torch.where(self.touched[None, :, None], joint_target.detach(), joint_target)
         load_window(self.surrogate, w)
         result = self.registry(self.surrogate(joint_target))
         swing = swing_loss(joint_target, w)
@@ -135,6 +156,8 @@ class JointLocoTraining:
         out.update({"loco/swing": float(swing.detach()), "loco/anchor": float(anchor.detach()),
                     "loco/total": float(total.detach()), "loco/nan_robots": float(bad.float().mean()),
                     "loco/skipped": float(not guard.updated)})
+        if self.skip_contact:
+            out["loco/contact_excluded"] = float(self.touched.float().mean())
         self.scheduler.step()
         return out
 
