@@ -163,14 +163,21 @@ def test_joint_locomotion_training_updates_both_policies():
     assert all(torch.equal(p, b) for p, b in zip(frozen.driver.loco.parameters(), before))
 
 
-def test_robots_in_contact_reads_mujoco_contacts_between_robots():
+@pytest.mark.parametrize("backend", ["mujoco_cpu", "mujoco_warp"])
+def test_robots_in_contact_reads_mujoco_contacts_between_robots(backend):
     from warpswarm.joint_loco import robots_in_contact
     from warpswarm.world import SwarmWorld
 
     for spacing, touching in ((0.25, True), (1.0, False)):  # side by side 0.25 m apart the hips overlap
-        world = SwarmWorld(None, robots_per_env=2, grid_spacing=spacing, device="cpu", seed=0)
+        world = SwarmWorld(None, robots_per_env=2, grid_spacing=spacing, device="cpu", seed=0, backend=backend)
         world.step()
         assert robots_in_contact(world).tolist() == [touching, touching]
+    if backend == "mujoco_warp":  # separate worlds: contacts map back to each world's own robots
+        world = SwarmWorld(None, n_envs=2, robots_per_env=2, grid_spacing=0.25, device="cpu", seed=0,
+                           backend=backend, layout="worlds")
+        world.step()
+        a, b, _ = world.robot_contacts()
+        assert sorted({tuple(sorted(p)) for p in zip(a.tolist(), b.tolist())}) == [(0, 1), (2, 3)]
 
 
 @pytest.mark.parametrize("touched", [True, False])

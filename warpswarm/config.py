@@ -193,7 +193,7 @@ class NavTrainConfig:
     [1/rad^2] (as ``LocoTrainConfig.anchor_weight``; 0 disables)."""
     loco_skip_contact: bool = False
     """With ``--no-freeze-loco``: leave out of the locomotion gradient every robot that touched another robot in
-    the window (a MuJoCo contact between their geoms at any frame; CPU backend). The single-body surrogate has no
+    the window (a MuJoCo contact between their geoms at any frame). The single-body surrogate has no
     other robots, so it cannot explain a window in which one pushed this robot; the robots still walk, and the
     windows after a push (starting from the pushed state) still train."""
     loco_loss: LocoLossConfig = field(default_factory=lambda: LocoLossConfig(angular_velocity=0.01))

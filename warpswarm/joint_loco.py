@@ -66,10 +66,11 @@ class JointLocoTraining:
         import dataclasses
 
         self.skip_contact = bool(cfg.loco_skip_contact)
-        if self.skip_contact and self.world.backend != "mujoco_cpu":
+        if self.skip_contact and self.world.backend not in ("mujoco_cpu", "mujoco_warp"):
             from warpswarm.world import WorldError
 
-            raise WorldError("loco_skip_contact reads robot-robot contacts from MuJoCo's C engine: CPU backend only")
+            raise WorldError(f"loco_skip_contact reads robot-robot contacts from MuJoCo; backend "
+                             f"{self.world.backend!r} has none")
         self.swing_weight = cfg.loco_loss.swing
         loss = dataclasses.replace(cfg.loco_loss, swing=0.0)  # the swing term is evaluated on commanded feet
         self.registry = locomotion_loss_registry(loss)

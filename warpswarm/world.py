@@ -792,19 +792,29 @@ class SwarmWorld:
     def robot_contacts(self):
         """MuJoCo contacts between geoms of different robots: (robot_a, robot_b, signed distance [m]) arrays.
 
-        Negative distance is interpenetration. CPU backend only (reads MuJoCo's ``MjData`` directly).
+        Negative distance is interpenetration. Reads MuJoCo's ``MjData`` (C engine) or MuJoCo-Warp's contact buffer
+        (copied to the host: one synchronisation); Newton's own solvers raise :class:`WorldError`.
         """
-        if self.backend != "mujoco_cpu":
-            raise WorldError("robot_contacts() reads MuJoCo's C data and needs backend='mujoco_cpu'")
-        m, dta = self.solver.mj_model, self.solver.mj_data
-        ncon = dta.ncon
+        if self.backend == "mujoco_cpu":
+            m, dta = self.solver.mj_model, self.solver.mj_data
+            ncon = dta.ncon
+            geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1).reshape(ncon, 2)
+            dist = np.asarray(dta.contact.dist[:ncon])
+            world = np.zeros(ncon, dtype=int)
+            geom_body = m.geom_bodyid
+        elif self.backend == "mujoco_warp":
+            dta = self.solver.mjw_data
+            ncon = min(int(dta.nacon.numpy()[0]), dta.contact.dist.shape[0])
+            geom = dta.contact.geom.numpy()[:ncon].reshape(ncon, 2)
+            dist = dta.contact.dist.numpy()[:ncon]
+            world = dta.contact.worldid.numpy()[:ncon]
+            geom_body = self.solver.mjw_model.geom_bodyid.numpy()
+        else:
+            raise WorldError(f"robot_contacts() reads MuJoCo's contacts; backend {self.backend!r} has none")
         if ncon == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-        geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1)
-        dist = np.asarray(dta.contact.dist[:ncon])
-        body = m.geom_bodyid[geom]
-        mjc_to_newton = self.solver.mjc_body_to_newton.numpy()[0]
-        newton_body = mjc_to_newton[body]
+        body = geom_body[geom]
+        newton_body = self.solver.mjc_body_to_newton.numpy()[world[:, None], body]
         robot = np.where(newton_body >= 0, self.layout.robot_of_body[np.maximum(newton_body, 0)], -1)
         both = (robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])
         return robot[both, 0], robot[both, 1], dist[both]
