@@ -163,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--exits-at", type=float, default=None, metavar="DEG",
                         help="build the fence with its exits centred at +-DEG from +x instead of the committed "
                              "scene's +-30 (same radius, 2 m exits, spawns and goals)")
+    parser.add_argument("--guided", action="store_true",
+                        help="privileged reference: the policy's target velocity is the shortest way round the fence "
+                             "(warpswarm.baselines.GuidedPolicyDriver) instead of the straight line to the goal")
     parser.add_argument("--json", required=True)
     parser.add_argument("--plot", default=None)
     args = parser.parse_args(argv)
@@ -211,7 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     exit_time = np.full(world.n_robots, np.nan)
     end_xy = spawn_xy.copy()  # where each robot stands at its last navigation step
 
-    class Probe(PolicyDriver):
+    from warpswarm.baselines import GuidedPolicyDriver
+
+    class Probe(GuidedPolicyDriver if args.guided else PolicyDriver):
         active = np.ones(world.n_robots, dtype=bool)
         """The robots still in the race: the episode loop sets it before every control step (``~done``)."""
 
@@ -246,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
-                         "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at,
+                         "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at, "guided": args.guided,
                          "device": str(world.device), "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
               "outcomes": summary["outcomes"],
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
@@ -323,7 +328,8 @@ def main(argv: list[str] | None = None) -> int:
         ax3.set(xlabel="x [m]", ylabel="y [m]", title=f"where the timeouts stand at {args.seconds:.0f} s",
                 aspect="equal")
         ax3.legend(fontsize=7, loc="lower left")
-        layout = "" if args.exits_at is None else f", exits at +-{args.exits_at:g} deg"
+        layout = ("" if args.exits_at is None else f", exits at +-{args.exits_at:g} deg") + (
+            ", guided round the fence (privileged)" if args.guided else "")
         finish_figure(fig, (ax0, ax1, ax2, ax3), f"circular fence{layout}, {args.n} robots, policy {args.policy}",
                       args.plot)
     return 0

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 import pytest
 
 from warpswarm.baselines import (
@@ -153,6 +154,34 @@ def test_geodesic_controller_walks_round_a_wall_met_head_on():
     np.testing.assert_allclose(np.linalg.norm(v, axis=1), 1.0, atol=1e-5)
     with pytest.raises(ValueError, match="goal"):
         ctrl(dataclasses.replace(inp, goal_xy=None))
+
+
+def test_guided_policy_driver_feeds_the_policy_the_way_round():
+    """The privileged policy reference: the navigation policy's target velocity (its observation's goal part) turns
+    along the wall for a robot aimed between the exits and stays straight for one aimed through an exit, at the
+    same speed; without a navigation policy it refuses."""
+    from warpswarm.baselines import GuidedPolicyDriver
+    from warpswarm.checkpoints import load_nav_policy
+    from warpswarm.rollout import PolicyDriver
+    from warpswarm.scenes import find_scene, load_scene
+    from warpswarm.world import SwarmWorld
+
+    w = SwarmWorld(load_scene(find_scene("circular_fence")), robots_per_env=2, device="cpu", seed=0)
+    w.reset_robots(np.array([0, 1]), xy=np.array([[3.0, 0.0], [3.0, -2.9]]), yaw=np.zeros(2))
+    w.goal_xy[:] = [[8.5, 0.0], [8.5, -2.9]]  # straight ahead: between the exits / through the -30 deg exit
+    w._sync_targets()
+    nav = load_nav_policy("default")
+    straight = PolicyDriver(w, nav=nav).target_velocity()
+    guided_driver = GuidedPolicyDriver(w, nav=nav)
+    guided = guided_driver.target_velocity()
+    turn = np.degrees(np.abs(np.arctan2(guided[:, 1], guided[:, 0])).numpy())
+    assert turn[0] > 30.0 and turn[1] < 1.0, turn
+    np.testing.assert_allclose(guided.norm(dim=1).numpy(), straight.norm(dim=1).numpy(), atol=1e-5)
+    depth, obs = guided_driver.nav_inputs()
+    _, obs_straight = PolicyDriver(w, nav=nav).nav_inputs()
+    assert not torch.allclose(obs[0], obs_straight[0]) and torch.allclose(obs[1], obs_straight[1])
+    with pytest.raises(ValueError, match="navigation policy"):
+        GuidedPolicyDriver(w, nav=None)
 
 
 def test_queue_controller_stops_behind_the_robot_ahead():

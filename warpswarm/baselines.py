@@ -322,6 +322,33 @@ class GeodesicController:
         return self.inner(dataclasses.replace(inp, target_vel=guided.numpy().astype(np.float64)))
 
 
+class GuidedPolicyDriver(PolicyDriver):
+    """Privileged reference: the navigation policy, told the shortest way round instead of the straight line.
+
+    Its observation's target velocity (the 9 inputs' goal part) is the :class:`GeodesicController`'s guided one
+    (shortest obstacle-free path where the straight line is blocked, ``committed`` rule) instead of the straight
+    line to the goal; depth, the policy and everything else are the :class:`PolicyDriver`'s. It shows what the
+    learned policy does when the choice of way round is made for it, which no robot can see from its camera.
+
+    Args:
+        world: the swarm.
+        **kw: :class:`PolicyDriver`'s arguments (``nav`` is required).
+    """
+
+    def __init__(self, world, **kw) -> None:
+        from warpswarm.guidance import GeodesicGuide
+
+        super().__init__(world, **kw)
+        if self.nav is None:
+            raise ValueError("GuidedPolicyDriver needs a navigation policy")
+        self.guide = GeodesicGuide(world.scenes, world.layout.robots_per_env, self.device)
+
+    def target_velocity(self) -> torch.Tensor:
+        self.guide.set_groups(self.world.group)  # resets may have changed a robot's spawn group
+        r = self.robot
+        return self.guide.target_velocity(r.pos[:, :2], super().target_velocity(), self.goal_xy, r.lin_vel[:, :2])
+
+
 CONTROLLERS = ("straight", "flocking", "depth_bins", "queue", "geodesic", "geodesic_flocking", "geodesic_queue")
 """Names accepted by :func:`make_controller`."""
 
