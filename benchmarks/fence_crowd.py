@@ -19,7 +19,9 @@ policy adds to walking straight at the goal. The third panel maps the spawns by 
 opening each robot first crossed the fence ring through and when (:func:`nearest_exit`), and per opening how many
 used it and at what rate (:func:`exit_use`): a policy that sends the robots between the exits all one way loads one
 exit and leaves the other idle. Last, where each robot stands at the end, and for the timeouts whether that is at
-the fence between the exits (:func:`end_places`); the fourth panel draws each timeout's spawn-to-end arrow.
+the fence between the exits (:func:`end_places`); the fourth panel draws each timeout's spawn-to-end arrow. From
+20 s on, the robots standing at the fence between the exits have their commanded and realised velocity split into
+the part into the fence and the part along it toward the nearer exit (:func:`wall_velocities`).
 """
 
 from __future__ import annotations
@@ -132,6 +134,26 @@ def end_places(xy: np.ndarray, radius: float, exits: np.ndarray) -> dict:
                                       if len(xy) else None)}
 
 
+WALL_AFTER_S = 20.0  # [s] from when the robots standing at the fence between the exits are sampled
+WALL_COLUMNS = ("cmd_into_fence_mps", "cmd_toward_nearer_exit_mps", "vel_into_fence_mps", "vel_toward_nearer_exit_mps")
+
+
+def wall_velocities(xy: np.ndarray, cmd: np.ndarray, vel: np.ndarray, radius: float, exits: np.ndarray) -> np.ndarray:
+    """[k, 4] for the robots of ``xy`` [n, 2] that stand within ``AT_FENCE_BAND`` of the fence ring between the first
+    and the last opening (``exits``, sorted, on either side of polar angle 0): the commanded (``cmd`` [n, 2], world
+    frame) and realised (``vel`` [n, 2]) planar velocity split into the part into the fence (outward along the ring's
+    normal) and the part along it toward the nearer opening (:data:`WALL_COLUMNS`), [m/s]."""
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    phi = np.arctan2(xy[:, 1], xy[:, 0])
+    sel = (r >= radius - AT_FENCE_BAND) & (r < radius) & (phi > exits[0]) & (phi < exits[-1])
+    phi = phi[sel]
+    normal = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    toward = np.where(np.abs(phi - exits[-1]) < np.abs(phi - exits[0]), 1.0, -1.0)[:, None]
+    along = toward * np.stack([-np.sin(phi), np.cos(phi)], axis=1)  # tangent pointing to the nearer opening
+    c, v = cmd[sel], vel[sel]
+    return np.stack([(c * normal).sum(1), (c * along).sum(1), (v * normal).sum(1), (v * along).sum(1)], axis=1)
+
+
 def exit_use(exit_index: np.ndarray, exit_time: np.ndarray, exits: np.ndarray,
              groups: dict[str, np.ndarray] | None = None) -> list[dict]:
     """Per opening: how many robots first crossed the fence ring there, when the first and the last did, and the
@@ -213,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
     exit_index = np.full(world.n_robots, -1)  # opening each robot first crossed the fence ring through (-1: not yet)
     exit_time = np.full(world.n_robots, np.nan)
     end_xy = spawn_xy.copy()  # where each robot stands at its last navigation step
+    wall_samples: list[np.ndarray] = []  # per navigation step from WALL_AFTER_S on: wall_velocities rows
+    from warpswarm.policies import yaw_frame_to_world
 
     from warpswarm.baselines import GuidedPolicyDriver
 
@@ -234,6 +258,10 @@ def main(argv: list[str] | None = None) -> int:
             cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]
             vel = torch.linalg.norm(self.robot.lin_vel[:, :2], dim=-1).cpu().numpy()[active]
             xy = xy_all[active]
+            if self.frame * CONTROL_DT >= WALL_AFTER_S:
+                cmd_world = yaw_frame_to_world(self.cmd_vel_yaw, self.cmd_heading).cpu().numpy()
+                wall_samples.append(wall_velocities(xy_all[active], cmd_world[active],
+                                                    self.robot.lin_vel[:, :2].cpu().numpy()[active], radius, exits))
             rows.append({"t_s": round(self.frame * CONTROL_DT, 4), "active": int(active.sum()),
                          "cmd_speed_mean": float(cmd.mean()),
                          "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],
@@ -248,6 +276,9 @@ def main(argv: list[str] | None = None) -> int:
                    {"line_clear": ~blocked, "blocked_between_exits": blocked & between,
                     "blocked_beside_exits": blocked & ~between})
     stuck = end_places(end_xy[outcome == "timeout"], radius, exits)
+    wall = np.concatenate(wall_samples) if wall_samples else np.zeros((0, 4))
+    at_wall = {"after_s": WALL_AFTER_S, "samples": len(wall),
+               **{k: (float(wall[:, j].mean()) if len(wall) else None) for j, k in enumerate(WALL_COLUMNS)}}
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
@@ -257,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),
                             "speed_mean": float(np.mean([r["speed_mean"] for r in later])),
                             **{z: float(np.mean([r[z] for r in later])) for z in ZONES}},
-              "by_straight_line": by_line, "exits": use, "timeouts_end": stuck, "line_margin_m": LINE_MARGIN,
+              "by_straight_line": by_line, "exits": use, "timeouts_end": stuck,
+              "at_fence_between_exits": at_wall, "line_margin_m": LINE_MARGIN,
               "robots": [{"spawn_xy": [round(float(v), 3) for v in spawn_xy[i]], "line_blocked": bool(blocked[i]),
                           "line_meets_fence_between_exits": bool(blocked[i] and between[i]),
                           "outcome": str(outcome[i]), "exit": int(exit_index[i]),
@@ -277,6 +309,11 @@ def main(argv: list[str] | None = None) -> int:
         rate = "-" if e["rate_p10_p90_per_s"] is None else f"{e['rate_p10_p90_per_s']:.2f}"
         print(f"exit at {e['angle_deg']:+.0f} deg: {e['robots']} robots crossed ({e['blocked_between_exits']} whose "
               f"line meets the fence between the exits), {rate} robots/s between the 10th and 90th percentile")
+    if at_wall["samples"]:
+        print(f"at the fence between the exits from {WALL_AFTER_S:.0f} s on ({at_wall['samples']} robot-steps): "
+              f"commanded {at_wall['cmd_into_fence_mps']:+.2f} m/s into the fence and "
+              f"{at_wall['cmd_toward_nearer_exit_mps']:+.2f} along it toward the nearer exit; moving "
+              f"{at_wall['vel_into_fence_mps']:+.2f} and {at_wall['vel_toward_nearer_exit_mps']:+.2f}")
     print(f"timeouts at the end: {stuck['at_fence_between_exits']} within {AT_FENCE_BAND} m of the fence between the "
           f"exits, {stuck['at_fence_elsewhere']} of it elsewhere, {stuck['inside']} further in, {stuck['outside']} "
           f"outside it")

@@ -152,3 +152,21 @@ def test_exits_at_builds_the_fence_with_moved_exits(crowd, tmp_path, capsys):
     bad = tmp_path / "bad.json"
     assert crowd.main(["--n", "2", "--exits-at", "5", "--json", str(bad)]) == 2
     assert "exit_deg" in capsys.readouterr().err and not bad.exists()
+
+
+def test_wall_velocities_split_into_and_along_the_fence_toward_the_nearer_exit(crowd):
+    r = 5.9
+    exits = np.radians([-30.0, 30.0])
+    inner = r - crowd.AT_FENCE_BAND / 2
+    a = np.radians(10.0)  # between the exits, nearer the +30 one
+    xy = np.array([[inner * np.cos(a), inner * np.sin(a)], [inner * np.cos(-a), inner * np.sin(-a)], [0.0, 0.0]])
+    normal = np.array([np.cos(a), np.sin(a)])
+    tangent = np.array([-np.sin(a), np.cos(a)])  # +polar angle: toward the +30 exit
+    cmd = np.array([0.4 * normal + 0.1 * tangent, [0.4 * np.cos(-a), 0.4 * np.sin(-a)], [1.0, 0.0]])
+    vel = np.array([0.2 * tangent, [0.0, -0.3], [1.0, 0.0]])
+    out = crowd.wall_velocities(xy, cmd, vel, r, exits)
+    assert out.shape == (2, 4)  # the robot in the middle of the fence is not at the fence
+    np.testing.assert_allclose(out[0], [0.4, 0.1, 0.0, 0.2], atol=1e-9)
+    # the second robot's nearer exit is the -30 one: moving toward -y is moving toward it
+    np.testing.assert_allclose(out[1, :2], [0.4, 0.0], atol=1e-9)
+    assert out[1, 3] == pytest.approx(0.3 * np.cos(a))
