@@ -174,7 +174,8 @@ def test_guided_policy_driver_feeds_the_policy_the_way_round():
     straight = PolicyDriver(w, nav=nav).target_velocity()
     guided_driver = GuidedPolicyDriver(w, nav=nav)
     guided = guided_driver.target_velocity()
-    turn = np.degrees(np.abs(np.arctan2(guided[:, 1], guided[:, 0])).numpy())
+    g = guided.numpy()
+    turn = np.degrees(np.abs(np.arctan2(g[:, 1], g[:, 0])))
     assert turn[0] > 30.0 and turn[1] < 1.0, turn
     np.testing.assert_allclose(guided.norm(dim=1).numpy(), straight.norm(dim=1).numpy(), atol=1e-5)
     depth, obs = guided_driver.nav_inputs()
