@@ -188,6 +188,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--guided", action="store_true",
                         help="privileged reference: the policy's target velocity is the shortest way round the fence "
                              "(warpswarm.baselines.GuidedPolicyDriver) instead of the straight line to the goal")
+    parser.add_argument("--walk-on", action="store_true",
+                        help="robots that reached the finish walk on past it instead of standing on it "
+                             "(train/eval.py --finished walk_on)")
     parser.add_argument("--json", required=True)
     parser.add_argument("--plot", default=None)
     args = parser.parse_args(argv)
@@ -268,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
                          "speed_mean": float(vel.mean()), **zone_counts(xy, radius)})
 
     driver = Probe(world, loco=loco, nav=nav, seed=args.seed, max_speed=args.max_speed)
-    metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True)
+    metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True, walk_on=args.walk_on)
     summary = metrics[0].summary(metrics[0].proximity())
     outcome = metrics[0].outcomes()  # the episode's own per-robot outcomes, behind summary["outcomes"]
     by_line = outcome_by_line(outcome, blocked, between)
@@ -283,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
                          "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at, "guided": args.guided,
+                         "finished": "walk_on" if args.walk_on else "stay",
                          "device": str(world.device), "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
               "outcomes": summary["outcomes"],
               "after_10s": {"cmd_speed_mean": float(np.mean([r["cmd_speed_mean"] for r in later])),

@@ -145,9 +145,10 @@ def test_exits_at_builds_the_fence_with_moved_exits(crowd, tmp_path, capsys):
     assert crowd.fence_radius(moved) == pytest.approx(crowd.fence_radius(committed), abs=0.01)  # segment chords
     assert moved.spawns == committed.spawns and moved.goals == committed.goals
     out = tmp_path / "moved.json"
-    assert crowd.main(["--n", "2", "--seconds", "0.2", "--device", "cpu", "--exits-at", "15",
+    assert crowd.main(["--n", "2", "--seconds", "0.2", "--device", "cpu", "--exits-at", "15", "--walk-on",
                        "--json", str(out)]) == 0
-    assert json.loads(out.read_text())["config"]["exits_at_deg"] == 15.0
+    config = json.loads(out.read_text())["config"]
+    assert config["exits_at_deg"] == 15.0 and config["finished"] == "walk_on" and not config["guided"]
     # exits that would overlap each other or wrap past the sides are refused, with nothing written
     bad = tmp_path / "bad.json"
     assert crowd.main(["--n", "2", "--exits-at", "5", "--json", str(bad)]) == 2
