@@ -119,15 +119,21 @@ def nearest_exit(phi: np.ndarray, exits: np.ndarray) -> np.ndarray:
     return np.abs(wrap_angle(np.asarray(phi)[:, None] - np.asarray(exits)[None, :])).argmin(axis=1)
 
 
-def end_places(xy: np.ndarray, radius: float, exits: np.ndarray) -> dict:
-    """Where robots stand (``xy`` [k, 2]): within ``AT_FENCE_BAND`` of the fence ring inside it at a polar angle
-    between the first and the last opening (``exits``, sorted), within the band elsewhere, further in, or outside the
-    ring; and the
-    10/50/90th percentiles of their polar angles [deg] (``None`` without robots)."""
+def fence_band(xy: np.ndarray, radius: float, exits: np.ndarray):
+    """Polar radius ``r`` and angle ``phi`` of the points ``xy`` [n, 2], whether each stands within ``AT_FENCE_BAND``
+    of the fence ring inside it (``band``), and whether it does so at a polar angle between the first and the last
+    opening (``exits``, sorted; ``between``)."""
     r = np.hypot(xy[:, 0], xy[:, 1])
     phi = np.arctan2(xy[:, 1], xy[:, 0])
     band = (r >= radius - AT_FENCE_BAND) & (r < radius)
-    between = band & (phi > exits[0]) & (phi < exits[-1])
+    return r, phi, band, band & (phi > exits[0]) & (phi < exits[-1])
+
+
+def end_places(xy: np.ndarray, radius: float, exits: np.ndarray) -> dict:
+    """Where robots stand (``xy`` [k, 2]): at the fence between the exits, at it elsewhere (:func:`fence_band`),
+    further in, or outside the ring; and the 10/50/90th percentiles of their polar angles [deg] (``None`` without
+    robots)."""
+    r, phi, band, between = fence_band(xy, radius, exits)
     return {"at_fence_between_exits": int(between.sum()), "at_fence_elsewhere": int((band & ~between).sum()),
             "inside": int((r < radius - AT_FENCE_BAND).sum()), "outside": int((r >= radius).sum()),
             "polar_deg_p10_p50_p90": ([round(float(v), 1) for v in np.degrees(np.percentile(phi, [10, 50, 90]))]
@@ -139,13 +145,11 @@ WALL_COLUMNS = ("cmd_into_fence_mps", "cmd_toward_nearer_exit_mps", "vel_into_fe
 
 
 def wall_velocities(xy: np.ndarray, cmd: np.ndarray, vel: np.ndarray, radius: float, exits: np.ndarray) -> np.ndarray:
-    """[k, 4] for the robots of ``xy`` [n, 2] that stand within ``AT_FENCE_BAND`` of the fence ring between the first
-    and the last opening (``exits``, sorted, on either side of polar angle 0): the commanded (``cmd`` [n, 2], world
+    """[k, 4] for the robots of ``xy`` [n, 2] that stand at the fence between the exits (:func:`fence_band`; ``exits``
+    sorted, on either side of polar angle 0): the commanded (``cmd`` [n, 2], world
     frame) and realised (``vel`` [n, 2]) planar velocity split into the part into the fence (outward along the ring's
     normal) and the part along it toward the nearer opening (:data:`WALL_COLUMNS`), [m/s]."""
-    r = np.hypot(xy[:, 0], xy[:, 1])
-    phi = np.arctan2(xy[:, 1], xy[:, 0])
-    sel = (r >= radius - AT_FENCE_BAND) & (r < radius) & (phi > exits[0]) & (phi < exits[-1])
+    _, phi, _, sel = fence_band(xy, radius, exits)
     phi = phi[sel]
     normal = np.stack([np.cos(phi), np.sin(phi)], axis=1)
     toward = np.where(np.abs(phi - exits[-1]) < np.abs(phi - exits[0]), 1.0, -1.0)[:, None]
@@ -197,8 +201,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
+    from warpswarm.baselines import GuidedPolicyDriver
     from warpswarm.checkpoints import load_loco_policy, load_nav_policy
     from warpswarm.evaluate import run_episode, write_json_atomic
+    from warpswarm.policies import yaw_frame_to_world
     from warpswarm.rollout import PolicyDriver
     from warpswarm.runs import CheckpointNotFoundError
     from warpswarm.scenes import find_scene, load_scene
@@ -239,9 +245,6 @@ def main(argv: list[str] | None = None) -> int:
     exit_time = np.full(world.n_robots, np.nan)
     end_xy = spawn_xy.copy()  # where each robot stands at its last navigation step
     wall_samples: list[np.ndarray] = []  # per navigation step from WALL_AFTER_S on: wall_velocities rows
-    from warpswarm.policies import yaw_frame_to_world
-
-    from warpswarm.baselines import GuidedPolicyDriver
 
     class Probe(GuidedPolicyDriver if args.guided else PolicyDriver):
         active = np.ones(world.n_robots, dtype=bool)
