@@ -66,11 +66,8 @@ class JointLocoTraining:
         import dataclasses
 
         self.skip_contact = bool(cfg.loco_skip_contact)
-        if self.skip_contact and self.world.backend not in ("mujoco_cpu", "mujoco_warp"):
-            from warpswarm.world import WorldError
-
-            raise WorldError(f"loco_skip_contact reads robot-robot contacts from MuJoCo; backend "
-                             f"{self.world.backend!r} has none")
+        if self.skip_contact:
+            self.world.robot_contacts()  # fails now (WorldError) where the backend has no MuJoCo contacts to read
         self.swing_weight = cfg.loco_loss.swing
         loss = dataclasses.replace(cfg.loco_loss, swing=0.0)  # the swing term is evaluated on commanded feet
         self.registry = locomotion_loss_registry(loss)
