@@ -11,7 +11,7 @@ seeded batch of random depth images and observations through it for ten recurren
   answers the same whatever it sees.
 
 A network whose GRU is saturated and whose output does not spread commands one constant velocity (the standstill
-of README, Navigation, session 33).
+of docs/navigation.md, session 33).
 """
 
 from __future__ import annotations

@@ -273,7 +273,7 @@ class LocoTrainConfig:
     """Robots per environment [-]."""
     grid_spacing: float = 3.0
     """Distance between neighbouring robots' start spots on the flat ground [m]. At 3 m the robots rarely meet; a
-    smaller spacing (down to 1 m) puts them among each other, as in a swarm (README, session 25: the policies of the
+    smaller spacing (down to 1 m) puts them among each other, as in a swarm (docs/locomotion.md, session 25: the policies of the
     1 m/s recipe turn over among other robots). A fallen robot respawns at its spot, or at a free one 0.8 m clear of
     the others."""
     opt_steps: int = 5000
@@ -332,7 +332,7 @@ class LocoTrainConfig:
     """DAgger iterations (one 20-frame window each) for ``init = heuristic`` [-]."""
     distill_updates_per_iter: int = 8
     """Regression updates (batches of 2,048 from the DAgger buffer) after each distillation window [-]. With the slow
-    teacher (below) 32 halved the final fit error against 8 (README, locomotion)."""
+    teacher (below) 32 halved the final fit error against 8 (docs/locomotion.md)."""
     distill_max_speed: float = 1.5
     """Commanded speeds during distillation are capped here [m/s] (the controller walks up to 1.5 m/s since its
     stance feedback lead is 0.05 s; with 0.08 s it fell above ~1.2 m/s)."""
@@ -359,7 +359,7 @@ class LocoTrainConfig:
     """Loss coefficients: the paper's, except alpha_omega = 0.01 instead of 1. With alpha_omega = 1 the angular-velocity
     term (its gradient acts through ground-reaction-force moments about the trunk, ~300x the leverage of the linear
     terms) drove the joint offsets from 0.7 to 17 rad^2 and 27 % of the robots fell per window within 250 steps,
-    even anchored to the distilled policy; with 0.01 the same run kept 0 falls (README, locomotion)."""
+    even anchored to the distilled policy; with 0.01 the same run kept 0 falls (docs/locomotion.md)."""
     sim: SimConfig = field(default_factory=SimConfig)
     """Forward simulation."""
 

@@ -4,7 +4,7 @@
 The paper's navigation losses compare the point mass's velocity with a target velocity that points straight at
 the goal (or along the scene's fixed direction). A robot whose straight line runs into a fence then has no
 gradient toward the way round: standing still against the fence costs less velocity error than walking sideways
-(README, Navigation: the robots aimed at the fence between the circular fence's exits time out). This module gives
+(docs/navigation.md: the robots aimed at the fence between the circular fence's exits time out). This module gives
 the losses another target where that line is blocked: the direction of the shortest obstacle-free path to the goal
 region, from a distance field computed once per (scene, goal region) on a grid.
 

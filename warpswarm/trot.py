@@ -102,7 +102,7 @@ class TrotController:
         slow_forward_only: Weight the slow values further by the forward share of the command, ``(max(vx, 0) /
             |v|)^2`` (1 standing): walking forward gets them, sideways and backwards the fast values. (The strong
             yaw feedback makes the controller's joint targets hard to regress from the policy's observation; a
-            policy distilled from it stops walking sideways: README, locomotion.)
+            policy distilled from it stops walking sideways: docs/locomotion.md.)
         device: torch device.
     """
 
