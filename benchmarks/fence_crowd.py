@@ -192,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--guided", action="store_true",
                         help="privileged reference: the policy's target velocity is the shortest way round the fence "
                              "(warpswarm.baselines.GuidedPolicyDriver) instead of the straight line to the goal")
+    parser.add_argument("--guide-inflate", type=float, default=0.2, metavar="M",
+                        help="with --guided: how far the guide's shortest paths keep from the fence and the exits' "
+                             "posts [m] (warpswarm.guidance.GeodesicGuide's inflate; default 0.2, as in training)")
     parser.add_argument("--walk-on", action="store_true",
                         help="robots that reached the finish walk on past it instead of standing on it "
                              "(train/eval.py --finished walk_on)")
@@ -223,6 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     radius = fence_radius(scene)
     if not 1 <= args.n <= scene.max_robots:
         print(f"error: the circular fence spawns 1 to {scene.max_robots} robots, asked for {args.n}", file=sys.stderr)
+        return 2
+    if not 0.0 <= args.guide_inflate <= 0.8:  # the exits are 2 m wide: more than 0.8 m leaves no way out
+        print(f"error: --guide-inflate must be in [0, 0.8] m, got {args.guide_inflate}", file=sys.stderr)
         return 2
     if args.max_speed is not None and not args.max_speed > 0:  # as train/eval.py: 0 stands still, < 0 walks away
         print(f"error: max speed must be positive, got {args.max_speed} m/s", file=sys.stderr)
@@ -273,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
                          "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],
                          "speed_mean": float(vel.mean()), **zone_counts(xy, radius)})
 
-    driver = Probe(world, loco=loco, nav=nav, seed=args.seed, max_speed=args.max_speed)
+    guide_kw = {"inflate": args.guide_inflate} if args.guided else {}
+    driver = Probe(world, loco=loco, nav=nav, seed=args.seed, max_speed=args.max_speed, **guide_kw)
     metrics = run_episode(world, driver, int(round(args.seconds / CONTROL_DT)), progress=True, walk_on=args.walk_on)
     summary = metrics[0].summary(metrics[0].proximity())
     outcome = metrics[0].outcomes()  # the episode's own per-robot outcomes, behind summary["outcomes"]
@@ -289,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
                          "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
                          "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at, "guided": args.guided,
+                         "guide_inflate_m": args.guide_inflate if args.guided else None,
                          "finished": "walk_on" if args.walk_on else "stay",
                          "device": str(world.device), "fence_radius_m": radius, "at_fence_band_m": AT_FENCE_BAND},
               "outcomes": summary["outcomes"],

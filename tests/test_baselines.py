@@ -181,6 +181,12 @@ def test_guided_policy_driver_feeds_the_policy_the_way_round():
     depth, obs = guided_driver.nav_inputs()
     _, obs_straight = PolicyDriver(w, nav=nav).nav_inputs()
     assert not torch.allclose(obs[0], obs_straight[0]) and torch.allclose(obs[1], obs_straight[1])
+    # a wider guide keeps its paths further from the fence: more cells blocked, and the robot aimed between the exits
+    # still guided the same way round
+    wide = GuidedPolicyDriver(w, nav=nav, inflate=0.5)
+    assert guided_driver.guide.inflate == 0.2 and wide.guide.inflate == 0.5
+    assert int(wide.guide.blocked.sum()) > int(guided_driver.guide.blocked.sum())
+    assert np.sign(wide.target_velocity().numpy()[0, 1]) == np.sign(g[0, 1])
     with pytest.raises(ValueError, match="navigation policy"):
         GuidedPolicyDriver(w, nav=None)
 

@@ -153,6 +153,8 @@ def test_exits_at_builds_the_fence_with_moved_exits(crowd, tmp_path, capsys):
     bad = tmp_path / "bad.json"
     assert crowd.main(["--n", "2", "--exits-at", "5", "--json", str(bad)]) == 2
     assert "exit_deg" in capsys.readouterr().err and not bad.exists()
+    assert crowd.main(["--n", "2", "--guided", "--guide-inflate", "0.9", "--json", str(bad)]) == 2
+    assert "--guide-inflate" in capsys.readouterr().err and not bad.exists()
 
 
 def test_wall_velocities_split_into_and_along_the_fence_toward_the_nearer_exit(crowd):

@@ -113,14 +113,15 @@ def test_robots_outside_the_grid_or_without_a_scene_keep_the_straight_target():
     torch.testing.assert_close(tv, straight)
 
 
-@pytest.mark.parametrize("guidance", ["geodesic", "committed", "right_hand"])
-def test_trainer_guides_the_loss_target_only(guidance):
+@pytest.mark.parametrize("guidance, inflate", [("geodesic", 0.2), ("committed", 0.5), ("right_hand", 0.2)])
+def test_trainer_guides_the_loss_target_only(guidance, inflate):
     from warpswarm.config import NavTrainConfig
     from warpswarm.nav_train import NavTrainer, build_scenes
 
     cfg = NavTrainConfig(envs=1, robots_per_env=4, opt_steps=2, sim_steps_per_opt_step=8, scene="fence_exit_radial",
-                         target_guidance=guidance)
+                         target_guidance=guidance, target_guidance_inflate=inflate)
     trainer = NavTrainer(cfg, build_scenes(cfg.scene, cfg.envs), "cpu")
+    assert trainer.guide.inflate == inflate  # --target-guidance-inflate reaches the guide
     _, obs = trainer.driver.nav_inputs()
     straight = trainer.driver.target_velocity()
     guided = trainer.guide.target_velocity(trainer.driver.robot.pos[:, :2], straight, trainer.driver.goal_xy)
@@ -134,6 +135,13 @@ def test_trainer_guides_the_loss_target_only(guidance):
     torch.testing.assert_close(obs, again)
     m = trainer.train_step()
     assert 0.0 < m["rate/guided_target"] <= 1.0 and np.isfinite(m["loss/total"])
+
+
+def test_config_rejects_a_negative_guide_inflate():
+    from warpswarm.config import NavTrainConfig
+
+    with pytest.raises(ValueError, match="target_guidance_inflate"):
+        NavTrainConfig(target_guidance="committed", target_guidance_inflate=-0.1)
 
 
 def test_cli_draws_the_guided_targets_and_rejects_an_unknown_scene(tmp_path, capsys):

@@ -332,16 +332,18 @@ class GuidedPolicyDriver(PolicyDriver):
 
     Args:
         world: the swarm.
+        inflate: the guide's obstacle growth [m] (:class:`warpswarm.guidance.GeodesicGuide`): how far its shortest
+            paths keep from the geometry, e.g. from an exit's posts.
         **kw: :class:`PolicyDriver`'s arguments (``nav`` is required).
     """
 
-    def __init__(self, world, **kw) -> None:
+    def __init__(self, world, *, inflate: float = 0.2, **kw) -> None:
         from warpswarm.guidance import GeodesicGuide
 
         super().__init__(world, **kw)
         if self.nav is None:
             raise ValueError("GuidedPolicyDriver needs a navigation policy")
-        self.guide = GeodesicGuide(world.scenes, world.layout.robots_per_env, self.device)
+        self.guide = GeodesicGuide(world.scenes, world.layout.robots_per_env, self.device, inflate=inflate)
 
     def target_velocity(self) -> torch.Tensor:
         self.guide.set_groups(self.world.group)  # resets may have changed a robot's spawn group

@@ -216,6 +216,11 @@ class NavTrainConfig:
     round a fence met head-on is then the one the robot took, which its observation shows, not the nearer one,
     which its camera may not see); ``right_hand`` = ``committed``, and a robot meeting a wall head-on that walks
     neither way yet goes round on its right."""
+    target_guidance_inflate: float = 0.2
+    """With ``--target-guidance`` other than ``straight``: how far the guide's shortest paths keep from the geometry
+    (:class:`warpswarm.guidance.GeodesicGuide`'s ``inflate``) [m]. At 0.2 the paths round a fence cut the corners at
+    an exit's posts, closer than the Go2's half-length; with the target told to the policy at run time in the circular
+    fence, 0.5 brought more of 96 robots out than 0.2 (docs/navigation.md, session 43)."""
     loss: NavLossConfig = field(default_factory=NavLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)
@@ -245,6 +250,8 @@ class NavTrainConfig:
         if self.freeze_nav and self.init_checkpoint in (None, "none"):
             raise ValueError("--freeze-nav keeps the navigation policy as loaded: give --init-checkpoint (default or a "
                              "path); a fresh network would only stand still")
+        if self.target_guidance_inflate < 0:
+            raise ValueError(f"target_guidance_inflate must be >= 0, got {self.target_guidance_inflate}")
         if self.loco_anchor_weight < 0:
             raise ValueError(f"loco_anchor_weight must be >= 0, got {self.loco_anchor_weight}")
 

@@ -134,7 +134,8 @@ class NavTrainer:
         self.registry = navigation_loss_registry(cfg.loss)
         self.guide = None
         if cfg.target_guidance != "straight":
-            self.guide = GeodesicGuide(scenes, cfg.robots_per_env, self.device)
+            self.guide = GeodesicGuide(scenes, cfg.robots_per_env, self.device,
+                                       inflate=cfg.target_guidance_inflate)
             self.guide.set_groups(self.world.group)
         self.guided_share = 0.0
         self.delay = torch.zeros(n, dtype=torch.int32, device=self.device)
