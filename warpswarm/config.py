@@ -218,9 +218,10 @@ class NavTrainConfig:
     neither way yet goes round on its right."""
     target_guidance_inflate: float = 0.2
     """With ``--target-guidance`` other than ``straight``: how far the guide's shortest paths keep from the geometry
-    (:class:`warpswarm.guidance.GeodesicGuide`'s ``inflate``) [m]. At 0.2 the paths round a fence cut the corners at
-    an exit's posts, closer than the Go2's half-length; with the target told to the policy at run time in the circular
-    fence, 0.5 brought more of 96 robots out than 0.2 (docs/navigation.md, session 43)."""
+    (:class:`warpswarm.guidance.GeodesicGuide`'s ``inflate``) [m]. At 0.2 the paths round a fence pass an exit's posts
+    closer than the Go2's half-length. Measured (docs/navigation.md, session 43): told to the policy at run time, 0.5
+    brought as many of 96 robots out of the circular fence as 0.2 (250 and 253 of 384), and a fine-tune trained on
+    0.5 brought fewer out than one on 0.2 (137 and 162 of 288)."""
     loss: NavLossConfig = field(default_factory=NavLossConfig)
     """Loss coefficients."""
     sim: SimConfig = field(default_factory=SimConfig)
