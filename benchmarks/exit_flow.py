@@ -5,8 +5,8 @@
 [--seed 0] [--substeps 4] [--device cpu] --json OUT.json [--plot OUT.png]``
 
 The circular fence's goal, 95 % of 96 robots out within 36 s, needs about 1.6 robots/s through each of its two 2 m
-exits (docs/navigation.md, session 37), and every policy tried there passed 1.0-1.3. Is that the exit's capacity in this
-simulation or how the robots come to it? Here 48 robots start at the circular fence's density at 96 in a square
+exits (docs/navigation.md, session 37), and every policy tried there passed 1.0-1.3. Is that the exit's capacity in
+this simulation or how the robots come to it? Here 48 robots start at the circular fence's density at 96 in a square
 behind one 2 m opening of a straight fence (scene ``doorway``) and all steer to the point 3 m beyond it; they are
 queued at the exit within a few seconds. Robots that reach the goal region walk on past it (``train/eval.py
 --finished walk_on``), so the finished do not block the way out.
@@ -32,7 +32,8 @@ from warpswarm.metrics import crossing_rate_p10_p90  # noqa: E402  (numpy only)
 
 SCENE = "doorway"
 LINE_X = 0.0  # [m] the fence line of the doorway scene
-FENCE_NEEDS = 1.6  # [robots/s] per exit for 95 % of 96 out of the circular fence within 36 s (docs/navigation.md, session 37)
+# [robots/s] per exit for 95 % of 96 out of the circular fence within 36 s (docs/navigation.md, session 37)
+FENCE_NEEDS = 1.6
 
 
 def best_window_rate(times: np.ndarray, window: float) -> float:

@@ -281,9 +281,9 @@ class LocoTrainConfig:
     """Robots per environment [-]."""
     grid_spacing: float = 3.0
     """Distance between neighbouring robots' start spots on the flat ground [m]. At 3 m the robots rarely meet; a
-    smaller spacing (down to 1 m) puts them among each other, as in a swarm (docs/locomotion.md, session 25: the policies of the
-    1 m/s recipe turn over among other robots). A fallen robot respawns at its spot, or at a free one 0.8 m clear of
-    the others."""
+    smaller spacing (down to 1 m) puts them among each other, as in a swarm (docs/locomotion.md, session 25: the
+    policies of the 1 m/s recipe turn over among other robots). A fallen robot respawns at its spot, or at a free one
+    0.8 m clear of the others."""
     opt_steps: int = 5000
     """Optimisation steps [-]."""
     sim_steps_per_opt_step: int = 20
