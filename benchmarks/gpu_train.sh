@@ -14,6 +14,16 @@
 #   PACK=1 ...                                       # one archive per run (log, times, checkpoint): two runs side by
 #                                                      side stay inside $OUT's eight files
 #   NOINSTALL=1 ...                                  # skip the project install (a concurrent call already did it)
+#   bash benchmarks/gpu_train.sh fence [SECONDS] "POLICY ..." "N ..." "SEED ..." [ARGS]
+#                                                    # benchmarks/fence_crowd.py on the machine's CPU (MuJoCo C),
+#                                                      every policy x robot count x seed at once, one process per
+#                                                      core (taskset), JSON + log (+ plot at 96 robots) per case,
+#                                                      all in $OUT/fence.tgz, refreshed every 30 s (a cut call
+#                                                      keeps the finished cases); policies: default, a checkpoint
+#                                                      path, or runs/NAME (its latest checkpoint); ARGS go to each
+#                                                      fence_crowd.py (e.g. --guided)
+# The lent machine goes back after ~30 s without a call (status: idle_release_s), and with it runs/ and /tmp/site:
+# send the next call at once, or evaluate in the same call as the training.
 set -u
 . "$(dirname "$0")/gpu_env.sh"
 what=${1:-loco}; budget=${2:-270}; shift 2 2>/dev/null || shift $#
@@ -61,5 +71,26 @@ print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'
 " 2>&1 | tail -3
     fi ;;
   nav) train nav "${RUN:-nav_go2}" "$@" ;;
+  fence)
+    policies=${1:-default}; counts=${2:-96}; seeds=${3:-0}; shift 3 2>/dev/null || shift $#
+    rm -rf /tmp/fence; mkdir -p /tmp/fence  # this call's cases only (an earlier call's came back in its $OUT)
+    cores=$(nproc); core=0; pids=""
+    for p in $policies; do
+      ckpt=$p; [ -d "$p" ] && ckpt=$p/checkpoints/latest.pt
+      tag=$(basename "${p%.pt}"); [ "$p" = default ] && tag=default
+      for n in $counts; do for s in $seeds; do
+        name=${tag}_n${n}_s${s}; plot=""; [ "$n" -ge 96 ] && plot="--plot /tmp/fence/$name.png"
+        # one process per core: fence_crowd's depth threads follow the process's CPU affinity
+        timeout "$budget" taskset -c $((core % cores)) python3 benchmarks/fence_crowd.py --policy "$ckpt" --n "$n" \
+          --seed "$s" --device cpu --json "/tmp/fence/$name.json" $plot "$@" > "/tmp/fence/$name.log" 2>&1 &
+        pids="$pids $!"; core=$((core + 1))
+      done; done
+    done
+    [ "$core" -gt "$cores" ] && echo "note: $core cases on $cores cores, some share a core"
+    pack() { tar czf "$OUT/fence.tmp.tgz" -C /tmp fence && mv "$OUT/fence.tmp.tgz" "$OUT/fence.tgz"; }
+    (while sleep 30; do pack; done) & packer=$!
+    wait $pids; kill $packer 2>/dev/null; pack
+    echo "$(ls /tmp/fence/*.json 2>/dev/null | wc -l) of $core cases wrote their JSON" ;;
+  *) echo "error: unknown mode '$what' (loco, loco-eval, nav, fence)" >&2; exit 2 ;;
 esac
 ls -la "$OUT"
