@@ -18,8 +18,9 @@
 #                                                    # benchmarks/fence_crowd.py on the machine's CPU (MuJoCo C),
 #                                                      every policy x robot count x seed at once, one process per
 #                                                      core (taskset), JSON + log (+ plot at 96 robots) per case,
-#                                                      all in $OUT/fence.tgz, refreshed every 30 s (a cut call
-#                                                      keeps the finished cases); policies: default, a checkpoint
+#                                                      all in $OUT/fence.tgz when every case has ended (until
+#                                                      then $OUT/fence_partial.tgz, refreshed every 30 s, which a
+#                                                      cut call brings back); policies: default, a checkpoint
 #                                                      path, or runs/NAME (its latest checkpoint); ARGS go to each
 #                                                      fence_crowd.py (e.g. --guided)
 # The lent machine goes back after ~30 s without a call (status: idle_release_s), and with it runs/ and /tmp/site:
@@ -87,9 +88,12 @@ print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'
       done; done
     done
     [ "$core" -gt "$cores" ] && echo "note: $core cases on $cores cores, some share a core"
-    pack() { tar czf "$OUT/fence.tmp.tgz" -C /tmp fence && mv "$OUT/fence.tmp.tgz" "$OUT/fence.tgz"; }
-    (while sleep 30; do pack; done) & packer=$!
-    wait $pids; kill $packer 2>/dev/null; pack
+    # pack NAME: /tmp/fence into $OUT/NAME.tgz (tar's status 1, a log written meanwhile, still gives an archive)
+    pack() { tar czf "$OUT/$1.tmp" -C /tmp fence 2>/dev/null; [ $? -le 1 ] && mv -f "$OUT/$1.tmp" "$OUT/$1.tgz"; }
+    # while the cases run, snapshots go to fence_partial.tgz (what a cut call brings back); the complete archive is
+    # fence.tgz, written once they have all ended, so a snapshot still being written cannot replace it
+    (while sleep 30; do pack fence_partial; done) & packer=$!
+    wait $pids; kill $packer 2>/dev/null; pack fence && rm -f "$OUT/fence_partial.tgz"
     echo "$(ls /tmp/fence/*.json 2>/dev/null | wc -l) of $core cases wrote their JSON" ;;
   *) echo "error: unknown mode '$what' (loco, loco-eval, nav, fence)" >&2; exit 2 ;;
 esac
