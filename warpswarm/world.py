@@ -16,6 +16,7 @@ the GPU runs unchanged on the CPU path.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -789,6 +790,16 @@ class SwarmWorld:
             out[sl] = s.in_goal(xy[sl], self.group[sl])
         return out
 
+    @functools.cached_property
+    def _contact_body_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """(MuJoCo geom -> MuJoCo body [G], (world, MuJoCo body) -> Newton body [W, B]) on the host for
+        :meth:`robot_contacts`: fixed once the solver is built, so read once instead of at every call."""
+        if self.backend == "mujoco_cpu":
+            geom_body = np.asarray(self.solver.mj_model.geom_bodyid)
+        else:
+            geom_body = self.solver.mjw_model.geom_bodyid.numpy()
+        return geom_body, self.solver.mjc_body_to_newton.numpy()
+
     def robot_contacts(self):
         """MuJoCo contacts between geoms of different robots: (robot_a, robot_b, signed distance [m]) arrays.
 
@@ -796,25 +807,25 @@ class SwarmWorld:
         (copied to the host: one synchronisation); Newton's own solvers raise :class:`WorldError`.
         """
         if self.backend == "mujoco_cpu":
-            m, dta = self.solver.mj_model, self.solver.mj_data
+            dta = self.solver.mj_data
             ncon = dta.ncon
-            geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1).reshape(ncon, 2)
-            dist = np.asarray(dta.contact.dist[:ncon])
-            world = np.zeros(ncon, dtype=int)
-            geom_body = m.geom_bodyid
         elif self.backend == "mujoco_warp":
             dta = self.solver.mjw_data
             ncon = min(int(dta.nacon.numpy()[0]), dta.contact.dist.shape[0])
-            geom = dta.contact.geom.numpy()[:ncon].reshape(ncon, 2)
-            dist = dta.contact.dist.numpy()[:ncon]
-            world = dta.contact.worldid.numpy()[:ncon]
-            geom_body = self.solver.mjw_model.geom_bodyid.numpy()
         else:
             raise WorldError(f"robot_contacts() reads MuJoCo's contacts; backend {self.backend!r} has none")
         if ncon == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-        body = geom_body[geom]
-        newton_body = self.solver.mjc_body_to_newton.numpy()[world[:, None], body]
+        if self.backend == "mujoco_cpu":
+            geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1).reshape(ncon, 2)
+            dist = np.asarray(dta.contact.dist[:ncon])
+            world = np.zeros(ncon, dtype=int)
+        else:  # only the filled part of the buffer comes to the host
+            geom = dta.contact.geom[:ncon].numpy().reshape(ncon, 2)
+            dist = dta.contact.dist[:ncon].numpy()
+            world = dta.contact.worldid[:ncon].numpy()
+        geom_body, mjc_to_newton = self._contact_body_maps
+        newton_body = mjc_to_newton[world[:, None], geom_body[geom]]
         robot = np.where(newton_body >= 0, self.layout.robot_of_body[np.maximum(newton_body, 0)], -1)
         both = (robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])
         return robot[both, 0], robot[both, 1], dist[both]
