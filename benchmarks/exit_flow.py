@@ -14,8 +14,8 @@ queued at the exit within a few seconds. Robots that reach the goal region walk 
 Records each robot's first crossing of the fence line (x >= 0), the crossing rate between the 10th and 90th
 percentile of the crossing times (:func:`warpswarm.metrics.crossing_rate_p10_p90`, as ``benchmarks/fence_crowd.py``
 per exit) and the most crossings in any window of ``--window`` s, the episode's outcomes, and at every navigation
-step (15 Hz) the commanded and realised planar speed of the robots not yet through. The plot shows the cumulative crossings against the 1.6 robots/s the fence needs, and
-the two speeds.
+step (15 Hz) the commanded and realised planar speed of the robots not yet through. The plot shows the cumulative
+crossings against the 1.6 robots/s the fence needs, and the two speeds.
 """
 
 from __future__ import annotations

@@ -272,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
             xy = xy_all[active]
             if self.frame * CONTROL_DT >= WALL_AFTER_S:
                 cmd_world = yaw_frame_to_world(self.cmd_vel_yaw, self.cmd_heading).cpu().numpy()
-                wall_samples.append(wall_velocities(xy_all[active], cmd_world[active],
+                wall_samples.append(wall_velocities(xy, cmd_world[active],
                                                     self.robot.lin_vel[:, :2].cpu().numpy()[active], radius, exits))
             rows.append({"t_s": round(self.frame * CONTROL_DT, 4), "active": int(active.sum()),
                          "cmd_speed_mean": float(cmd.mean()),
