@@ -179,6 +179,9 @@ def exit_use(exit_index: np.ndarray, exit_time: np.ndarray, exits: np.ndarray,
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="benchmarks/fence_crowd.py", description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="default", help="navigation checkpoint (default: the committed one)")
+    parser.add_argument("--loco", default="default",
+                        help="locomotion checkpoint (default: the committed one; 'policy': the one the navigation "
+                             "checkpoint holds, as a train/nav.py --no-freeze-loco run saves it)")
     parser.add_argument("--n", type=int, default=96)
     parser.add_argument("--seconds", type=float, default=36.0)
     parser.add_argument("--seed", type=int, default=0)
@@ -205,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from warpswarm.baselines import GuidedPolicyDriver
-    from warpswarm.checkpoints import load_loco_policy, load_nav_policy
+    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, load_loco_policy, load_nav_policy, resolve_checkpoint
     from warpswarm.evaluate import run_episode, write_json_atomic
     from warpswarm.policies import yaw_frame_to_world
     from warpswarm.rollout import PolicyDriver
@@ -234,7 +237,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: max speed must be positive, got {args.max_speed} m/s", file=sys.stderr)
         return 2
     try:
-        nav, loco = load_nav_policy(args.policy), load_loco_policy("default")
+        nav = load_nav_policy(args.policy)
+        loco = load_loco_policy(resolve_checkpoint(args.policy, DEFAULT_NAV_CHECKPOINT) if args.loco == "policy"
+                                else args.loco)
     except (CheckpointNotFoundError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -293,8 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     at_wall = {"after_s": WALL_AFTER_S, "samples": len(wall),
                **{k: (float(wall[:, j].mean()) if len(wall) else None) for j, k in enumerate(WALL_COLUMNS)}}
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
-    result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "seed": args.seed,
-                         "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
+    result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "loco": args.loco,
+                         "seed": args.seed, "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
                          "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at, "guided": args.guided,
                          "guide_inflate_m": args.guide_inflate if args.guided else None,
                          "finished": "walk_on" if args.walk_on else "stay",

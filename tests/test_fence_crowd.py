@@ -73,7 +73,34 @@ def test_bad_input_exits_non_zero_and_writes_nothing(crowd, tmp_path, capsys):
     assert "no checkpoint" in capsys.readouterr().err
     assert crowd.main(["--n", "3", "--max-speed", "0", "--json", str(out)]) == 2
     assert "max speed must be positive" in capsys.readouterr().err
+    assert crowd.main(["--n", "3", "--loco", str(tmp_path / "missing.pt"), "--json", str(out)]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    # the committed navigation checkpoint holds no locomotion policy to take with --loco policy
+    assert crowd.main(["--n", "3", "--loco", "policy", "--json", str(out)]) == 2
+    assert "holds no 'loco' policy" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_loco_policy_takes_the_locomotion_policy_the_navigation_checkpoint_holds(crowd, tmp_path,
+                                                                                collapsing_loco_checkpoint):
+    import json
+
+    import torch
+
+    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, _state_dict
+
+    # a checkpoint as a --no-freeze-loco run saves it: both policies; this one's locomotion policy collapses
+    joint = tmp_path / "joint.pt"
+    torch.save({"models": {"nav": _state_dict(DEFAULT_NAV_CHECKPOINT, "nav"),
+                           "loco": _state_dict(collapsing_loco_checkpoint, "loco")}}, joint)
+    out = tmp_path / "crowd.json"
+    args = ["--policy", str(joint), "--n", "3", "--seconds", "3", "--device", "cpu", "--json", str(out)]
+    assert crowd.main(args + ["--loco", "policy"]) == 0
+    result = json.loads(out.read_text())
+    assert result["config"]["loco"] == "policy"
+    assert result["outcomes"]["turnover"] == 3
+    assert crowd.main(args) == 0  # the committed locomotion policy walks them
+    assert json.loads(out.read_text())["outcomes"]["turnover"] == 0
 
 
 def test_nearest_exit_wraps_round_the_circle(crowd):
