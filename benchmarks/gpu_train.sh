@@ -21,8 +21,11 @@
 #                                                      all in $OUT/fence.tgz when every case has ended (until
 #                                                      then $OUT/fence_partial.tgz, refreshed every 30 s, which a
 #                                                      cut call brings back); policies: default, a checkpoint
-#                                                      path, or runs/NAME (its latest checkpoint); ARGS go to each
-#                                                      fence_crowd.py (e.g. --guided)
+#                                                      path, or runs/NAME (its latest checkpoint), each optionally
+#                                                      @LOCO: walked by that locomotion checkpoint (or runs/NAME,
+#                                                      or 'policy': the one the navigation checkpoint holds,
+#                                                      fence_crowd.py --loco); ARGS go to each fence_crowd.py
+#                                                      (e.g. --guided)
 # The lent machine goes back after ~30 s without a call (status: idle_release_s), and with it runs/ and /tmp/site:
 # send the next call at once, or evaluate in the same call as the training.
 set -u
@@ -77,13 +80,16 @@ print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'
     rm -rf /tmp/fence; mkdir -p /tmp/fence  # this call's cases only (an earlier call's came back in its $OUT)
     cores=$(nproc); core=0; pids=""
     for p in $policies; do
-      ckpt=$p; [ -d "$p" ] && ckpt=$p/checkpoints/latest.pt
-      tag=$(basename "${p%.pt}"); [ "$p" = default ] && tag=default
+      nav=${p%%@*}; loco=default; [ "$p" != "$nav" ] && loco=${p#*@}  # NAV@LOCO: another locomotion policy
+      ckpt=$nav; [ -d "$nav" ] && ckpt=$nav/checkpoints/latest.pt
+      [ -d "$loco" ] && loco=$loco/checkpoints/latest.pt
+      tag=$(basename "${nav%.pt}"); [ "$nav" = default ] && tag=default
+      [ "$loco" != default ] && tag=${tag}+loco-$(basename "${loco%.pt}")
       for n in $counts; do for s in $seeds; do
         name=${tag}_n${n}_s${s}; plot=""; [ "$n" -ge 96 ] && plot="--plot /tmp/fence/$name.png"
         # one process per core: fence_crowd's depth threads follow the process's CPU affinity
         timeout "$budget" taskset -c $((core % cores)) python3 benchmarks/fence_crowd.py --policy "$ckpt" --n "$n" \
-          --seed "$s" --device cpu --json "/tmp/fence/$name.json" $plot "$@" > "/tmp/fence/$name.log" 2>&1 &
+          --seed "$s" --loco "$loco" --device cpu --json "/tmp/fence/$name.json" $plot "$@" > "/tmp/fence/$name.log" 2>&1 &
         pids="$pids $!"; core=$((core + 1))
       done; done
     done
