@@ -299,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                **{k: (float(wall[:, j].mean()) if len(wall) else None) for j, k in enumerate(WALL_COLUMNS)}}
     later = [r for r in rows if r["t_s"] >= 10.0] or rows
     result = {"config": {"scene": scene.name, "robots": args.n, "policy": args.policy, "loco": args.loco,
-                         "seed": args.seed, "seconds": args.seconds, "substeps": args.substeps, "max_speed": args.max_speed,
+                         "seed": args.seed, "seconds": args.seconds, "substeps": args.substeps,
+                         "max_speed": args.max_speed,
                          "exits_at_deg": 30.0 if args.exits_at is None else args.exits_at, "guided": args.guided,
                          "guide_inflate_m": args.guide_inflate if args.guided else None,
                          "finished": "walk_on" if args.walk_on else "stay",

@@ -82,14 +82,15 @@ print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'
     for p in $policies; do
       nav=${p%%@*}; loco=default; [ "$p" != "$nav" ] && loco=${p#*@}  # NAV@LOCO: another locomotion policy
       ckpt=$nav; [ -d "$nav" ] && ckpt=$nav/checkpoints/latest.pt
-      [ -d "$loco" ] && loco=$loco/checkpoints/latest.pt
       tag=$(basename "${nav%.pt}"); [ "$nav" = default ] && tag=default
       [ "$loco" != default ] && tag=${tag}+loco-$(basename "${loco%.pt}")
+      [ -d "$loco" ] && loco=$loco/checkpoints/latest.pt
       for n in $counts; do for s in $seeds; do
         name=${tag}_n${n}_s${s}; plot=""; [ "$n" -ge 96 ] && plot="--plot /tmp/fence/$name.png"
         # one process per core: fence_crowd's depth threads follow the process's CPU affinity
         timeout "$budget" taskset -c $((core % cores)) python3 benchmarks/fence_crowd.py --policy "$ckpt" --n "$n" \
-          --seed "$s" --loco "$loco" --device cpu --json "/tmp/fence/$name.json" $plot "$@" > "/tmp/fence/$name.log" 2>&1 &
+          --seed "$s" --loco "$loco" --device cpu --json "/tmp/fence/$name.json" $plot "$@" \
+          > "/tmp/fence/$name.log" 2>&1 &
         pids="$pids $!"; core=$((core + 1))
       done; done
     done
