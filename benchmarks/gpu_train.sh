@@ -99,8 +99,11 @@ print({k: (round(v['tracking_rmse_mps'], 3), v['falls']) for k, v in m['results'
     pack() { tar czf "$OUT/$1.tmp" -C /tmp fence 2>/dev/null; [ $? -le 1 ] && mv -f "$OUT/$1.tmp" "$OUT/$1.tgz"; }
     # while the cases run, snapshots go to fence_partial.tgz (what a cut call brings back); the complete archive is
     # fence.tgz, written once they have all ended, so a snapshot still being written cannot replace it
-    (while sleep 30; do pack fence_partial; done) & packer=$!
-    wait $pids; kill $packer 2>/dev/null; pack fence && rm -f "$OUT/fence_partial.tgz"
+    # (the loop stops at the flag file, after any snapshot it is writing, so none is left half-written)
+    rm -f /tmp/fence.stop
+    (i=0; while [ ! -e /tmp/fence.stop ]; do sleep 1; i=$((i + 1)); [ $((i % 30)) -eq 0 ] && pack fence_partial; done) &
+    packer=$!
+    wait $pids; touch /tmp/fence.stop; wait $packer; pack fence && rm -f "$OUT/fence_partial.tgz"
     echo "$(ls /tmp/fence/*.json 2>/dev/null | wc -l) of $core cases wrote their JSON" ;;
   *) echo "error: unknown mode '$what' (loco, loco-eval, nav, fence)" >&2; exit 2 ;;
 esac
