@@ -58,7 +58,12 @@ def distance(a: dict, b: dict) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from warpswarm.checkpoints import DEFAULT_LOCO_CHECKPOINT, DEFAULT_NAV_CHECKPOINT, _state_dict, resolve_checkpoint
+    from warpswarm.checkpoints import (
+        DEFAULT_LOCO_CHECKPOINT,
+        DEFAULT_NAV_CHECKPOINT,
+        policy_state_dict,
+        resolve_checkpoint,
+    )
     from warpswarm.policies import LocoPolicy, NavPolicy
     from warpswarm.runs import CheckpointNotFoundError, torch_save_atomic
 
@@ -77,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     if out.resolve() in (pa.resolve(), pb.resolve()):
         parser.error("--out must not be one of the inputs")
     try:
-        sa, sb = _state_dict(pa, args.kind), _state_dict(pb, args.kind)
+        sa, sb = policy_state_dict(pa, args.kind), policy_state_dict(pb, args.kind)
         blended = blend_state_dicts(sa, sb, args.alpha)
     except (CheckpointNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)

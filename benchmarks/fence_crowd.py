@@ -208,9 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from warpswarm.baselines import GuidedPolicyDriver
-    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, load_loco_policy, load_nav_policy, resolve_checkpoint
+    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, load_loco_policy, policy_state_dict, resolve_checkpoint
     from warpswarm.evaluate import run_episode, write_json_atomic
-    from warpswarm.policies import yaw_frame_to_world
+    from warpswarm.policies import LocoPolicy, NavPolicy, yaw_frame_to_world
     from warpswarm.rollout import PolicyDriver
     from warpswarm.runs import CheckpointNotFoundError
     from warpswarm.scenes import find_scene, load_scene
@@ -237,9 +237,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: max speed must be positive, got {args.max_speed} m/s", file=sys.stderr)
         return 2
     try:
-        nav = load_nav_policy(args.policy)
-        loco = load_loco_policy(resolve_checkpoint(args.policy, DEFAULT_NAV_CHECKPOINT) if args.loco == "policy"
-                                else args.loco)
+        nav_path = resolve_checkpoint(args.policy, DEFAULT_NAV_CHECKPOINT)
+        nav = NavPolicy()
+        if args.loco == "policy":  # both policies from one read of a --no-freeze-loco checkpoint
+            models = {k: policy_state_dict(nav_path, k) for k in ("nav", "loco")}
+            loco = LocoPolicy()
+            loco.load_state_dict(models["loco"])
+            loco.eval()
+        else:
+            models = {"nav": policy_state_dict(nav_path, "nav")}
+            loco = load_loco_policy(args.loco)
+        nav.load_state_dict(models["nav"])
+        nav.eval()
     except (CheckpointNotFoundError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -272,13 +281,14 @@ def main(argv: list[str] | None = None) -> int:
             active = self.active
             if not active.any():
                 return
-            cmd = torch.linalg.norm(self.cmd_vel_yaw, dim=-1).cpu().numpy()[active]
-            vel = torch.linalg.norm(self.robot.lin_vel[:, :2], dim=-1).cpu().numpy()[active]
+            cmd_yaw = self.cmd_vel_yaw.cpu().numpy()  # one copy to the host per quantity and step
+            vel_xy = self.robot.lin_vel[:, :2].cpu().numpy()[active]
+            cmd = np.linalg.norm(cmd_yaw, axis=-1)[active]
+            vel = np.linalg.norm(vel_xy, axis=-1)
             xy = xy_all[active]
             if self.frame * CONTROL_DT >= WALL_AFTER_S:
-                cmd_world = yaw_frame_to_world(self.cmd_vel_yaw, self.cmd_heading).cpu().numpy()
-                wall_samples.append(wall_velocities(xy, cmd_world[active],
-                                                    self.robot.lin_vel[:, :2].cpu().numpy()[active], radius, exits))
+                cmd_world = yaw_frame_to_world(torch.from_numpy(cmd_yaw), self.cmd_heading.cpu()).numpy()
+                wall_samples.append(wall_velocities(xy, cmd_world[active], vel_xy, radius, exits))
             rows.append({"t_s": round(self.frame * CONTROL_DT, 4), "active": int(active.sum()),
                          "cmd_speed_mean": float(cmd.mean()),
                          "cmd_speed_p10_p50_p90": [float(x) for x in np.percentile(cmd, [10, 50, 90])],

@@ -15,11 +15,11 @@ def _checkpoint(path, seed):
 
 
 def test_blend_ends_and_middle(tmp_path, capsys):
-    from warpswarm.checkpoints import _state_dict, load_loco_policy
+    from warpswarm.checkpoints import load_loco_policy, policy_state_dict
 
     mod = load_script("benchmarks/blend_policies.py")
     a, b = _checkpoint(tmp_path / "a.pt", 0), _checkpoint(tmp_path / "b.pt", 1)
-    sa, sb = _state_dict(a, "loco"), _state_dict(b, "loco")
+    sa, sb = policy_state_dict(a, "loco"), policy_state_dict(b, "loco")
     for alpha, want in ((0.0, sa), (1.0, sb)):
         out = tmp_path / f"blend{alpha}.pt"
         assert mod.main([str(a), str(b), "--alpha", str(alpha), "--out", str(out)]) == 0
@@ -27,7 +27,7 @@ def test_blend_ends_and_middle(tmp_path, capsys):
         assert all(torch.equal(got[k], want[k]) for k in want)
     out = tmp_path / "mid.pt"
     assert mod.main([str(a), str(b), "--alpha", "0.25", "--out", str(out)]) == 0
-    got = _state_dict(out, "loco")
+    got = policy_state_dict(out, "loco")
     for k in sa:
         assert torch.allclose(got[k], 0.75 * sa[k] + 0.25 * sb[k], atol=1e-6)
     assert not torch.equal(got["net.0.weight"], sa["net.0.weight"])  # (zero-initialised biases blend to zero)

@@ -87,12 +87,12 @@ def test_loco_policy_takes_the_locomotion_policy_the_navigation_checkpoint_holds
 
     import torch
 
-    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, _state_dict
+    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, policy_state_dict
 
     # a checkpoint as a --no-freeze-loco run saves it: both policies; this one's locomotion policy collapses
     joint = tmp_path / "joint.pt"
-    torch.save({"models": {"nav": _state_dict(DEFAULT_NAV_CHECKPOINT, "nav"),
-                           "loco": _state_dict(collapsing_loco_checkpoint, "loco")}}, joint)
+    torch.save({"models": {"nav": policy_state_dict(DEFAULT_NAV_CHECKPOINT, "nav"),
+                           "loco": policy_state_dict(collapsing_loco_checkpoint, "loco")}}, joint)
     out = tmp_path / "crowd.json"
     args = ["--policy", str(joint), "--n", "3", "--seconds", "3", "--device", "cpu", "--json", str(out)]
     assert crowd.main(args + ["--loco", "policy"]) == 0

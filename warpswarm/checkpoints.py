@@ -27,7 +27,10 @@ def resolve_checkpoint(path: str | Path | None, default: Path) -> Path:
     return Path(path)
 
 
-def _state_dict(path: str | Path, key: str) -> dict:
+def policy_state_dict(path: str | Path, key: str) -> dict:
+    """The ``key`` (``"loco"`` or ``"nav"``) policy's weights from a checkpoint, on the CPU; a run's ``distilled.pt``
+    counts as a locomotion checkpoint. Raises :class:`CheckpointNotFoundError` when the file or the policy is
+    missing."""
     p = Path(path)
     if not p.is_file():
         raise CheckpointNotFoundError(f"no checkpoint at {p}")
@@ -46,7 +49,7 @@ def load_loco_policy(path: str | Path | None = None):
     from warpswarm.policies import LocoPolicy
 
     policy = LocoPolicy()
-    policy.load_state_dict(_state_dict(resolve_checkpoint(path, DEFAULT_LOCO_CHECKPOINT), "loco"))
+    policy.load_state_dict(policy_state_dict(resolve_checkpoint(path, DEFAULT_LOCO_CHECKPOINT), "loco"))
     return policy.eval()
 
 
@@ -56,7 +59,7 @@ def load_nav_policy(path: str | Path | None = None):
     from warpswarm.policies import NavPolicy
 
     policy = NavPolicy()
-    policy.load_state_dict(_state_dict(resolve_checkpoint(path, DEFAULT_NAV_CHECKPOINT), "nav"))
+    policy.load_state_dict(policy_state_dict(resolve_checkpoint(path, DEFAULT_NAV_CHECKPOINT), "nav"))
     return policy.eval()
 
 

@@ -809,21 +809,19 @@ class SwarmWorld:
         if self.backend == "mujoco_cpu":
             dta = self.solver.mj_data
             ncon = dta.ncon
-        elif self.backend == "mujoco_warp":
+            geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1).reshape(ncon, 2)
+            dist = np.asarray(dta.contact.dist[:ncon])
+            world = np.zeros(ncon, dtype=int)
+        elif self.backend == "mujoco_warp":  # only the filled part of the buffer comes to the host
             dta = self.solver.mjw_data
             ncon = min(int(dta.nacon.numpy()[0]), dta.contact.dist.shape[0])
+            geom = dta.contact.geom[:ncon].numpy().reshape(ncon, 2)
+            dist = dta.contact.dist[:ncon].numpy()
+            world = dta.contact.worldid[:ncon].numpy()
         else:
             raise WorldError(f"robot_contacts() reads MuJoCo's contacts; backend {self.backend!r} has none")
         if ncon == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-        if self.backend == "mujoco_cpu":
-            geom = np.stack([dta.contact.geom1[:ncon], dta.contact.geom2[:ncon]], axis=1).reshape(ncon, 2)
-            dist = np.asarray(dta.contact.dist[:ncon])
-            world = np.zeros(ncon, dtype=int)
-        else:  # only the filled part of the buffer comes to the host
-            geom = dta.contact.geom[:ncon].numpy().reshape(ncon, 2)
-            dist = dta.contact.dist[:ncon].numpy()
-            world = dta.contact.worldid[:ncon].numpy()
         geom_body, mjc_to_newton = self._contact_body_maps
         newton_body = mjc_to_newton[world[:, None], geom_body[geom]]
         robot = np.where(newton_body >= 0, self.layout.robot_of_body[np.maximum(newton_body, 0)], -1)
