@@ -208,9 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from warpswarm.baselines import GuidedPolicyDriver
-    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, load_loco_policy, policy_state_dict, resolve_checkpoint
+    from warpswarm.checkpoints import DEFAULT_NAV_CHECKPOINT, load_loco_policy, load_nav_policy, resolve_checkpoint
     from warpswarm.evaluate import run_episode, write_json_atomic
-    from warpswarm.policies import LocoPolicy, NavPolicy, yaw_frame_to_world
+    from warpswarm.policies import yaw_frame_to_world
     from warpswarm.rollout import PolicyDriver
     from warpswarm.runs import CheckpointNotFoundError
     from warpswarm.scenes import find_scene, load_scene
@@ -237,18 +237,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: max speed must be positive, got {args.max_speed} m/s", file=sys.stderr)
         return 2
     try:
-        nav_path = resolve_checkpoint(args.policy, DEFAULT_NAV_CHECKPOINT)
-        nav = NavPolicy()
-        if args.loco == "policy":  # both policies from one read of a --no-freeze-loco checkpoint
-            models = {k: policy_state_dict(nav_path, k) for k in ("nav", "loco")}
-            loco = LocoPolicy()
-            loco.load_state_dict(models["loco"])
-            loco.eval()
-        else:
-            models = {"nav": policy_state_dict(nav_path, "nav")}
-            loco = load_loco_policy(args.loco)
-        nav.load_state_dict(models["nav"])
-        nav.eval()
+        nav = load_nav_policy(args.policy)
+        # 'policy': the locomotion policy a --no-freeze-loco checkpoint holds beside the navigation one
+        loco = load_loco_policy(resolve_checkpoint(args.policy, DEFAULT_NAV_CHECKPOINT) if args.loco == "policy"
+                                else args.loco)
     except (CheckpointNotFoundError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
