@@ -17,6 +17,8 @@ Per control step j and robot (``v_p`` planned velocity = the policy command, ``f
 Per surrogate step k and robot (``d`` clearance [m], ``v_obs`` approach speed [m/s], see ``proximity.py``):
 
 * obstacle ``v_obs * relu(margin - d)^2``; collision ``stopgrad(v_obs) * softplus(-sharpness * d)``.
+  :func:`accumulate_proximity_losses_by_kind` gives the obstacle term its own margin and scale at steps whose
+  nearest obstacle is another robot (not in the paper, which treats robots and obstacles alike).
 
 Cosines use ``sqrt(||x||^2 + eps^2)`` as the norm so that a zero vector has a finite gradient.
 """
@@ -53,7 +55,9 @@ def nav_loss_kernels(scalar: type = wp.float32) -> SimpleNamespace:
     """Navigation loss kernels for one scalar type.
 
     Returns a namespace with ``accumulate_command_losses``, ``accumulate_proximity_losses``,
-    ``accumulate_moving_average_velocity_loss`` and the helpers ``soft_cosine``, ``softplus``, ``smooth_l1``.
+    ``accumulate_proximity_losses_by_kind`` (other robots weighed apart from static obstacles),
+    ``accumulate_moving_average_velocity_loss`` and the helpers ``soft_cosine``, ``softplus``, ``smooth_l1``,
+    ``add_proximity_terms``.
 
     Args:
         scalar: ``wp.float32`` or ``wp.float64``.
@@ -126,6 +130,16 @@ def nav_loss_kernels(scalar: type = wp.float32) -> SimpleNamespace:
         if enabled[NAV_TIME] != 0:
             wp.atomic_add(terms, NAV_TIME, -scale * wp.log(wp.length(vp) + time_eps))
 
+    @wp.func
+    def add_proximity_terms(dk: S, vk: S, margin: S, obstacle_scale: S, sharpness: S,
+                            enabled: wp.array(dtype=wp.int32), scale: S, terms: wp.array(dtype=S)):
+        """Add one (step, robot) sample's obstacle term (times ``obstacle_scale``) and collision term."""
+        if enabled[NAV_OBSTACLE] != 0:
+            gap = wp.max(margin - dk, S(0.0))
+            wp.atomic_add(terms, NAV_OBSTACLE, scale * obstacle_scale * vk * gap * gap)
+        if enabled[NAV_COLLISION] != 0:
+            wp.atomic_add(terms, NAV_COLLISION, scale * g.stop_gradient(vk) * softplus(-sharpness * dk))
+
     @wp.kernel
     def accumulate_proximity_losses(
         d: wp.array2d(dtype=S),
@@ -145,13 +159,37 @@ def nav_loss_kernels(scalar: type = wp.float32) -> SimpleNamespace:
         Outputs: terms: [8] accumulated means (obstacle, collision).
         """
         k, i = wp.tid()
-        dk = d[k, i]
-        vk = v_obs[k, i]
-        if enabled[NAV_OBSTACLE] != 0:
-            gap = wp.max(margin - dk, S(0.0))
-            wp.atomic_add(terms, NAV_OBSTACLE, scale * vk * gap * gap)
-        if enabled[NAV_COLLISION] != 0:
-            wp.atomic_add(terms, NAV_COLLISION, scale * g.stop_gradient(vk) * softplus(-sharpness * dk))
+        add_proximity_terms(d[k, i], v_obs[k, i], margin, S(1.0), sharpness, enabled, scale, terms)
+
+    @wp.kernel
+    def accumulate_proximity_losses_by_kind(
+        d: wp.array2d(dtype=S),
+        v_obs: wp.array2d(dtype=S),
+        kind: wp.array2d(dtype=wp.int32),
+        margin: S,
+        robot_margin: S,
+        robot_scale: S,
+        sharpness: S,
+        enabled: wp.array(dtype=wp.int32),
+        scale: S,
+        # outputs
+        terms: wp.array(dtype=S),
+    ):
+        """:func:`accumulate_proximity_losses` with other robots weighed apart from static obstacles.
+        Launch dim=(T, n_robots).
+
+        kind: [T, n] what the nearest obstacle is (``proximity.find_nearest_obstacle_kind``; 1 another robot,
+        0 static). Where it is a robot the obstacle term uses ``robot_margin`` [m] instead of ``margin`` and is
+        multiplied by ``robot_scale`` [-]; the collision term is the same for both. With ``robot_margin = margin``
+        and ``robot_scale = 1`` this equals :func:`accumulate_proximity_losses`. Other inputs and outputs as there.
+        """
+        k, i = wp.tid()
+        m = margin
+        w = S(1.0)
+        if kind[k, i] != 0:
+            m = robot_margin
+            w = robot_scale
+        add_proximity_terms(d[k, i], v_obs[k, i], m, w, sharpness, enabled, scale, terms)
 
     @wp.kernel
     def accumulate_moving_average_velocity_loss(
@@ -185,7 +223,9 @@ def nav_loss_kernels(scalar: type = wp.float32) -> SimpleNamespace:
         softplus=softplus,
         smooth_l1=smooth_l1,
         accumulate_command_losses=accumulate_command_losses,
+        add_proximity_terms=add_proximity_terms,
         accumulate_proximity_losses=accumulate_proximity_losses,
+        accumulate_proximity_losses_by_kind=accumulate_proximity_losses_by_kind,
         accumulate_moving_average_velocity_loss=accumulate_moving_average_velocity_loss,
     )
 

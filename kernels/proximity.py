@@ -12,7 +12,8 @@ Two kernels split the job so that only the robot's own state carries gradients:
 
 1. :func:`find_nearest_obstacle` (forward only, never on the tape) returns, at the detached query positions, the
    signed distance ``d*`` from the robot centre to the nearest obstacle surface and the outward unit normal
-   ``n*`` there (the nearest point is detached, as in DiffPhysDrone).
+   ``n*`` there (the nearest point is detached, as in DiffPhysDrone). :func:`find_nearest_obstacle_kind` also
+   says whether that obstacle is static or another robot, for losses that weigh the two apart.
 2. :func:`evaluate_proximity` linearises around that point: ``d = d* - body_radius + n* . (p - p_query)``
    (equal to ``d*`` - body_radius in the forward pass, gradient ``n*`` w.r.t. the surrogate position ``p``) and
    ``v_obs = max(0, -v . n*)`` (approach speed, gradient w.r.t. the surrogate velocity), where ``v`` is the
@@ -30,14 +31,17 @@ import warp as wp
 from .pointmass import types_for
 
 NO_OBSTACLE_DISTANCE = 1.0e3  # d* reported when an environment has nothing to collide with [m]
+NEAREST_STATIC = wp.constant(0)  # kind: the nearest obstacle is static geometry (or there is none)
+NEAREST_ROBOT = wp.constant(1)  # kind: the nearest obstacle is another robot
 
 
 @functools.cache
 def proximity_kernels(scalar: type = wp.float32) -> SimpleNamespace:
     """Proximity kernels for one scalar type.
 
-    Returns a namespace with ``find_nearest_obstacle``, ``evaluate_proximity`` and the ``@wp.func`` helpers
-    ``cylinder_distance`` and ``box_distance``.
+    Returns a namespace with ``find_nearest_obstacle``, ``find_nearest_obstacle_kind`` (which also labels the
+    nearest obstacle static or robot), ``evaluate_proximity`` and the ``@wp.func`` helpers ``cylinder_distance``,
+    ``box_distance`` and ``nearest_obstacle``.
 
     Args:
         scalar: ``wp.float32`` or ``wp.float64``.
@@ -97,6 +101,48 @@ def proximity_kernels(scalar: type = wp.float32) -> SimpleNamespace:
                 ny = sy
         return dist, V3(c * nx - s * ny, s * nx + c * ny, S(0.0))
 
+    @wp.func
+    def nearest_obstacle(
+        p: V3,
+        k: int,
+        i: int,
+        p_others: wp.array2d(dtype=V3),
+        cylinders: wp.array(dtype=V3),
+        cylinder_offsets: wp.array(dtype=wp.int32),
+        box_poses: wp.array(dtype=V3),
+        box_half_extents: wp.array(dtype=V2),
+        box_offsets: wp.array(dtype=wp.int32),
+        robots_per_env: int,
+        robot_radius: S,
+    ):
+        """Nearest obstacle surface to robot ``i`` at ``p`` (step ``k``): signed distance [m], outward unit normal,
+        and its kind (:data:`NEAREST_STATIC` for a cylinder, a box or nothing, :data:`NEAREST_ROBOT` for another
+        robot)."""
+        env = i // robots_per_env
+        best = S(NO_OBSTACLE_DISTANCE)
+        best_n = V3()
+        kind = NEAREST_STATIC
+        for c in range(cylinder_offsets[env], cylinder_offsets[env + 1]):
+            cyl = cylinders[c]
+            d, n = cylinder_distance(p, cyl, cyl[2])
+            if d < best:
+                best = d
+                best_n = n
+        for b in range(box_offsets[env], box_offsets[env + 1]):
+            d, n = box_distance(p, box_poses[b], box_half_extents[b])
+            if d < best:
+                best = d
+                best_n = n
+        first = env * robots_per_env
+        for j in range(first, first + robots_per_env):
+            if j != i:
+                d, n = cylinder_distance(p, p_others[k, j], robot_radius)
+                if d < best:
+                    best = d
+                    best_n = n
+                    kind = NEAREST_ROBOT
+        return best, best_n, kind
+
     @wp.kernel(enable_backward=False)
     def find_nearest_obstacle(
         p_query: wp.array2d(dtype=V3),
@@ -123,30 +169,41 @@ def proximity_kernels(scalar: type = wp.float32) -> SimpleNamespace:
         (NO_OBSTACLE_DISTANCE when there is none); normal: [T, n] outward unit normal there (z = 0).
         """
         k, i = wp.tid()
-        p = p_query[k, i]
-        env = i // robots_per_env
-        best = S(NO_OBSTACLE_DISTANCE)
-        best_n = V3()
-        for c in range(cylinder_offsets[env], cylinder_offsets[env + 1]):
-            cyl = cylinders[c]
-            d, n = cylinder_distance(p, cyl, cyl[2])
-            if d < best:
-                best = d
-                best_n = n
-        for b in range(box_offsets[env], box_offsets[env + 1]):
-            d, n = box_distance(p, box_poses[b], box_half_extents[b])
-            if d < best:
-                best = d
-                best_n = n
-        first = env * robots_per_env
-        for j in range(first, first + robots_per_env):
-            if j != i:
-                d, n = cylinder_distance(p, p_others[k, j], robot_radius)
-                if d < best:
-                    best = d
-                    best_n = n
+        best, best_n, _kind = nearest_obstacle(p_query[k, i], k, i, p_others, cylinders, cylinder_offsets,
+                                               box_poses, box_half_extents, box_offsets, robots_per_env,
+                                               robot_radius)  # fmt: skip
         distance[k, i] = best
         normal[k, i] = best_n
+
+    @wp.kernel(enable_backward=False)
+    def find_nearest_obstacle_kind(
+        p_query: wp.array2d(dtype=V3),
+        p_others: wp.array2d(dtype=V3),
+        cylinders: wp.array(dtype=V3),
+        cylinder_offsets: wp.array(dtype=wp.int32),
+        box_poses: wp.array(dtype=V3),
+        box_half_extents: wp.array(dtype=V2),
+        box_offsets: wp.array(dtype=wp.int32),
+        robots_per_env: int,
+        robot_radius: S,
+        # outputs
+        distance: wp.array2d(dtype=S),
+        normal: wp.array2d(dtype=V3),
+        kind: wp.array2d(dtype=wp.int32),
+    ):
+        """:func:`find_nearest_obstacle` that also says what the nearest obstacle is. Launch dim=(T, n_robots).
+
+        Inputs and the first two outputs as :func:`find_nearest_obstacle`. Outputs: kind: [T, n]
+        :data:`NEAREST_ROBOT` where the nearest surface is another robot's disc, else :data:`NEAREST_STATIC`
+        (read by ``losses_nav.accumulate_proximity_losses_by_kind``).
+        """
+        k, i = wp.tid()
+        best, best_n, best_kind = nearest_obstacle(p_query[k, i], k, i, p_others, cylinders, cylinder_offsets,
+                                                   box_poses, box_half_extents, box_offsets, robots_per_env,
+                                                   robot_radius)  # fmt: skip
+        distance[k, i] = best
+        normal[k, i] = best_n
+        kind[k, i] = best_kind
 
     @wp.kernel
     def evaluate_proximity(
@@ -178,7 +235,9 @@ def proximity_kernels(scalar: type = wp.float32) -> SimpleNamespace:
     return SimpleNamespace(
         cylinder_distance=cylinder_distance,
         box_distance=box_distance,
+        nearest_obstacle=nearest_obstacle,
         find_nearest_obstacle=find_nearest_obstacle,
+        find_nearest_obstacle_kind=find_nearest_obstacle_kind,
         evaluate_proximity=evaluate_proximity,
     )
 

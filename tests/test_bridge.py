@@ -165,6 +165,41 @@ def test_zero_weight_terms_are_not_computed():
     assert terms[3] == 0 and terms[2] == 0 and (terms[[0, 1, 4, 5, 6]] != 0).all()
 
 
+def _near_robots(loss):
+    """_nav's window with the static geometry moved so that some robots are nearest another robot, others a wall."""
+    nav, p, cmd, heading = _nav(loss=loss)
+    nav.set_obstacles(cylinders=[[[3.0, 3.0, 0.2]], []], boxes=[[], [[0.0, 0.75, 0.0, 2.0, 0.05]]])
+    return nav, p, cmd, heading
+
+
+def test_robot_obstacle_scale_weighs_only_the_steps_nearest_another_robot():
+    """The obstacle term is a static part plus a robot part, the latter times loss.obstacle_robot_scale: at 1/2 it
+    is the mean of the terms (and gradients) at 1 (the paper's kernel) and 0; the other terms do not change."""
+    def run(scale):
+        nav, _, cmd, heading = _near_robots(NavLossConfig(obstacle_robot_scale=scale))
+        terms = nav(cmd, heading).terms
+        return terms.detach(), torch.autograd.grad(terms[1], cmd)[0]
+
+    (t1, g1), (t0, g0), (th, gh) = run(1.0), run(0.0), run(0.5)
+    assert t0[1] > 0 and t1[1] > t0[1]  # both kinds of obstacle are inside the margin somewhere
+    torch.testing.assert_close(th[1], 0.5 * (t1[1] + t0[1]))
+    torch.testing.assert_close(gh, 0.5 * (g1 + g0))
+    others = [i for i in range(8) if i != 1]
+    torch.testing.assert_close(th[others], t1[others])
+    torch.testing.assert_close(t0[others], t1[others])
+
+
+def test_robot_obstacle_margin_applies_where_another_robot_is_nearest():
+    """A robot margin far below every robot-robot clearance removes the robot part, as a zero robot scale does."""
+    nav, _, cmd, heading = _near_robots(NavLossConfig(obstacle_robot_margin=1e-6))
+    tiny = nav(cmd, heading)
+    assert (tiny.clearance > 1e-6).all()
+    nav0, _, cmd0, heading0 = _near_robots(NavLossConfig(obstacle_robot_scale=0.0))
+    torch.testing.assert_close(tiny.terms, nav0(cmd0, heading0).terms)
+    with pytest.raises(ValueError, match="obstacle_robot_margin"):
+        NavLossConfig(obstacle_robot_margin=0.0)
+
+
 def test_planar_commands_equal_3d_commands_with_zero_z():
     nav, _, cmd, heading = _nav()
     out2 = nav(cmd, heading)

@@ -209,3 +209,13 @@ def test_turnover_costs_the_rest_of_the_episode(trainer, monkeypatch):
     assert torch.isclose(reward[2], -loss[2] * (1 + left), rtol=1e-5)
     others = torch.arange(N) != 2
     assert torch.allclose(reward[others], -loss[others], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("loss", [NavLossConfig(obstacle_robot_scale=0.5), NavLossConfig(obstacle_robot_margin=0.5)])
+def test_config_refuses_robots_weighed_apart(loss):
+    """The PPO reward has one obstacle term for robots and static obstacles alike; a split must not pass silently."""
+    from warpswarm.ppo import PPOTrainConfig
+
+    with pytest.raises(ValueError, match="obstacle_robot_scale"):
+        PPOTrainConfig(scene="position_exchange", loss=loss)
+    PPOTrainConfig(scene="position_exchange", loss=NavLossConfig(obstacle_robot_margin=1.0))  # equal: not apart

@@ -395,6 +395,7 @@ class NavigationSurrogate(_TapeEngine):
         self.p_query = self.p_sim[1:] if pin else self._array((t, n), V3)
         self.nearest_distance = self._array((t, n), S)
         self.nearest_normal = self._array((t, n), V3)
+        self.nearest_kind = self._array((t, n), wp.int32) if self.loss.robots_apart else None
         self.d = self._array((t, n), S, True)
         self.v_obs = self._array((t, n), S, True)
         self.terms = self._array(len(NAV_LOSS_TERMS), S, True)
@@ -513,12 +514,13 @@ class NavigationSurrogate(_TapeEngine):
         if not self.pin:
             wp.launch(k_pm.copy_positions, dim=(t, n), inputs=[self.p[1:]], outputs=[self.p_query],
                       device=self.device, record_tape=False)  # fmt: skip
+        apart = self.nearest_kind is not None
         wp.launch(
-            k_px.find_nearest_obstacle,
+            k_px.find_nearest_obstacle_kind if apart else k_px.find_nearest_obstacle,
             dim=(t, n),
             inputs=[self.p_query, self.p_sim[1:], self._cylinders, self._cylinder_offsets, self._box_poses,
                     self._box_half, self._box_offsets, self.robots_per_env, S(self.robot_radius)],
-            outputs=[self.nearest_distance, self.nearest_normal],
+            outputs=[self.nearest_distance, self.nearest_normal] + ([self.nearest_kind] if apart else []),
             device=self.device,
             record_tape=False,
         )  # fmt: skip
@@ -539,14 +541,24 @@ class NavigationSurrogate(_TapeEngine):
             outputs=[self.terms],
             device=self.device,
         )  # fmt: skip
-        wp.launch(
-            k_loss.accumulate_proximity_losses,
-            dim=(t, n),
-            inputs=[self.d, self.v_obs, S(cfg.obstacle_margin), S(cfg.collision_sharpness), self.enabled,
-                    S(1.0 / (t * n))],
-            outputs=[self.terms],
-            device=self.device,
-        )  # fmt: skip
+        if apart:
+            wp.launch(
+                k_loss.accumulate_proximity_losses_by_kind,
+                dim=(t, n),
+                inputs=[self.d, self.v_obs, self.nearest_kind, S(cfg.obstacle_margin), S(cfg.robot_margin),
+                        S(cfg.obstacle_robot_scale), S(cfg.collision_sharpness), self.enabled, S(1.0 / (t * n))],
+                outputs=[self.terms],
+                device=self.device,
+            )  # fmt: skip
+        else:
+            wp.launch(
+                k_loss.accumulate_proximity_losses,
+                dim=(t, n),
+                inputs=[self.d, self.v_obs, S(cfg.obstacle_margin), S(cfg.collision_sharpness), self.enabled,
+                        S(1.0 / (t * n))],
+                outputs=[self.terms],
+                device=self.device,
+            )  # fmt: skip
         if self._moving_average:
             wp.launch(
                 k_loss.accumulate_moving_average_velocity_loss,

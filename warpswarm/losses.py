@@ -67,6 +67,13 @@ class NavLossConfig:
     """Moving-average window for "moving_average_smooth_l1" [surrogate steps]."""
     obstacle_margin: float = 1.0
     """Clearance below which the obstacle loss acts [m]."""
+    obstacle_robot_scale: float = 1.0
+    """Multiplier on the obstacle loss at steps whose nearest obstacle is another robot, so that robots weigh
+    ``obstacle * obstacle_robot_scale`` and static obstacles ``obstacle`` [-]. 1: robots count as obstacles like
+    any other (the paper)."""
+    obstacle_robot_margin: float | None = None
+    """Clearance below which the obstacle loss acts when the nearest obstacle is another robot [m]; None:
+    ``obstacle_margin`` (the paper)."""
     collision_sharpness: float = 32.0
     """Slope of the collision softplus [1/m]."""
     time_eps: float = 1.0e-2
@@ -80,6 +87,18 @@ class NavLossConfig:
             raise ValueError(f"unknown velocity_form {self.velocity_form!r}")
         if self.velocity_window < 1:
             raise ValueError("velocity_window must be >= 1")
+        if self.obstacle_robot_margin is not None and not self.obstacle_robot_margin > 0.0:
+            raise ValueError(f"obstacle_robot_margin must be > 0 (or None), got {self.obstacle_robot_margin}")
+
+    @property
+    def robot_margin(self) -> float:
+        """The obstacle loss's margin where the nearest obstacle is another robot [m]."""
+        return self.obstacle_margin if self.obstacle_robot_margin is None else self.obstacle_robot_margin
+
+    @property
+    def robots_apart(self) -> bool:
+        """Whether other robots are weighed apart from static obstacles in the obstacle loss."""
+        return self.obstacle_robot_scale != 1.0 or self.robot_margin != self.obstacle_margin
 
     def weights(self) -> dict[str, float]:
         """Weight per term, in :data:`NAV_LOSS_TERMS` order."""

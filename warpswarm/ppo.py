@@ -33,7 +33,7 @@ API decisions (rsl-rl 5.x):
   forward pass is then exactly the simulation); the command terms use the commanded velocity and heading, as our
   loss does. Averaged over the 20 steps of an 80-frame window and over the robots, the reward is minus our
   method's window loss (``tests/test_ppo.py`` checks the per-robot terms against the surrogate's kernel terms).
-  Only ``velocity_form = "squared"`` (the default) is supported.
+  Only ``velocity_form = "squared"`` (the default) is supported, with other robots weighed like static obstacles.
 * **Done** on goal reached, turnover, the 20 s timeout (``extras["time_outs"]``, bootstrapped by rsl-rl) or a
   non-finite state; the robot is reset at once (fresh spawn and goal, gait clock, commands, maximum speed, gait
   frequency), as NavTrainer resets its robots at the end of a window.
@@ -220,6 +220,9 @@ class PPOTrainConfig:
             raise ValueError(f"max_speed_range must be (min, max) with 0 <= min <= max, got {self.max_speed_range}")
         if self.loss.velocity_form != "squared":
             raise ValueError("the PPO reward supports loss.velocity_form = 'squared' only")
+        if self.loss.robots_apart:
+            raise ValueError("the PPO reward weighs other robots like static obstacles: leave "
+                             "loss.obstacle_robot_scale at 1 and loss.obstacle_robot_margin unset")
         if abs(self.sim.control_hz - 60.0) > 1e-9:
             raise ValueError("the navigation environment runs at sim.control_hz = 60 (4 frames per 15 Hz step)")
 

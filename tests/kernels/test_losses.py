@@ -115,6 +115,53 @@ def test_obstacle_loss_gradcheck():
     assert _gradcheck(k.accumulate_proximity_losses, c["d"].shape, inputs, [_arr(np.zeros(8), S, True)])
 
 
+def _by_kind_inputs(c, kind, enabled, margin=1.0, robot_margin=0.5, robot_scale=0.25, grad=False):
+    return [_arr(c["d"], S, grad), _arr(c["v_obs"], S, grad), _arr(kind, wp.int32), S(margin), S(robot_margin),
+            S(robot_scale), S(32.0), _mask(enabled, NAV_LOSS_TERMS), S(1.0 / c["d"].size)]  # fmt: skip
+
+
+def test_proximity_losses_by_kind_match_reference():
+    """Steps whose nearest obstacle is a robot use the robot margin and scale in the obstacle term only; with the
+    robot margin equal to the margin and scale 1 the kernel equals accumulate_proximity_losses."""
+    rng = np.random.default_rng(6)
+    c = _proximity_case(rng, steps=6, n=4)
+    kind = rng.integers(0, 2, size=c["d"].shape).astype(np.int32)
+    assert 0 < kind.sum() < kind.size
+    k = nav_loss_kernels(S)
+    terms = _arr(np.zeros(8), S)
+    wp.launch(k.accumulate_proximity_losses_by_kind, dim=c["d"].shape, inputs=_by_kind_inputs(c, kind, NAV_LOSS_TERMS),
+              outputs=[terms], device="cpu")  # fmt: skip
+    margin = np.where(kind == 1, 0.5, 1.0)
+    weight = np.where(kind == 1, 0.25, 1.0)
+    obstacle = (weight * c["v_obs"] * np.maximum(margin - c["d"], 0.0) ** 2).mean()
+    collision = (c["v_obs"] * np.log1p(np.exp(-32.0 * c["d"]))).mean()
+    out = dict(zip(NAV_LOSS_TERMS, terms.numpy(), strict=True))
+    assert out["obstacle"] == pytest.approx(obstacle, rel=1e-12)
+    assert out["collision"] == pytest.approx(collision, rel=1e-12)
+
+    same = _arr(np.zeros(8), S)
+    wp.launch(k.accumulate_proximity_losses_by_kind, dim=c["d"].shape,
+              inputs=_by_kind_inputs(c, kind, NAV_LOSS_TERMS, robot_margin=1.0, robot_scale=1.0),
+              outputs=[same], device="cpu")  # fmt: skip
+    plain = _arr(np.zeros(8), S)
+    wp.launch(k.accumulate_proximity_losses, dim=c["d"].shape,
+              inputs=[_arr(c["d"], S), _arr(c["v_obs"], S), S(1.0), S(32.0), _mask(NAV_LOSS_TERMS, NAV_LOSS_TERMS),
+                      S(1.0 / c["d"].size)],
+              outputs=[plain], device="cpu")  # fmt: skip
+    np.testing.assert_allclose(same.numpy(), plain.numpy(), rtol=1e-14, atol=0.0)
+
+
+def test_obstacle_loss_by_kind_gradcheck():
+    rng = np.random.default_rng(7)
+    c = _proximity_case(rng)
+    kind = rng.integers(0, 2, size=c["d"].shape).astype(np.int32)
+    margin = np.where(kind == 1, 0.5, 1.0)
+    c["d"] = np.where(np.abs(margin - c["d"]) < 0.05, 0.2, c["d"])  # away from both relu kinks
+    k = nav_loss_kernels(S)
+    inputs = _by_kind_inputs(c, kind, {"obstacle"}, grad=True)
+    assert _gradcheck(k.accumulate_proximity_losses_by_kind, c["d"].shape, inputs, [_arr(np.zeros(8), S, True)])
+
+
 def test_collision_loss_detaches_the_approach_speed():
     c = _proximity_case(np.random.default_rng(4))
     k = nav_loss_kernels(S)

@@ -23,20 +23,22 @@ def _box_sdf(p, box):
     return np.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
 
 
-def _reference(p_query, p_others, cylinders, boxes, robots_per_env, robot_radius):
+def _reference(p_query, p_others, cylinders, boxes, robots_per_env, robot_radius, with_kind=False):
     steps, n = p_query.shape[:2]
     out = np.full((steps, n), NO_OBSTACLE_DISTANCE)
+    kind = np.zeros((steps, n), dtype=np.int32)
     for k in range(steps):
         for i in range(n):
             env = i // robots_per_env
             p = p_query[k, i]
-            dists = [np.hypot(*(p[:2] - c[:2])) - c[2] for c in cylinders[env]]
-            dists += [_box_sdf(p, b) for b in boxes[env]]
+            static = [np.hypot(*(p[:2] - c[:2])) - c[2] for c in cylinders[env]]
+            static += [_box_sdf(p, b) for b in boxes[env]]
             others = range(env * robots_per_env, (env + 1) * robots_per_env)
-            dists += [np.hypot(*(p[:2] - p_others[k, j, :2])) - robot_radius for j in others if j != i]
-            if dists:
-                out[k, i] = min(out[k, i], min(dists))
-    return out
+            robots = [np.hypot(*(p[:2] - p_others[k, j, :2])) - robot_radius for j in others if j != i]
+            if static or robots:
+                out[k, i] = min(out[k, i], min(static + robots))
+            kind[k, i] = int(bool(robots) and min(robots) < min(static, default=NO_OBSTACLE_DISTANCE))
+    return (out, kind) if with_kind else out
 
 
 def _scene(rng):
@@ -48,7 +50,7 @@ def _scene(rng):
     return cylinders, boxes
 
 
-def _find(scalar, device, p_query, p_others, cylinders, boxes, robots_per_env, robot_radius):
+def _find(scalar, device, p_query, p_others, cylinders, boxes, robots_per_env, robot_radius, with_kind=False):
     k = proximity_kernels(scalar)
     t = types_for(scalar)
     dtype = np.float32 if scalar is wp.float32 else np.float64
@@ -63,17 +65,20 @@ def _find(scalar, device, p_query, p_others, cylinders, boxes, robots_per_env, r
     steps, n = p_query.shape[:2]
     distance = wp.zeros((steps, n), dtype=scalar, device=device)
     normal = wp.zeros((steps, n), dtype=t.V3, device=device)
+    kind = wp.full((steps, n), -1, dtype=wp.int32, device=device)
     wp.launch(
-        k.find_nearest_obstacle,
+        k.find_nearest_obstacle_kind if with_kind else k.find_nearest_obstacle,
         dim=(steps, n),
         inputs=[wp.array(p_query, dtype=t.V3, device=device), wp.array(p_others, dtype=t.V3, device=device),
                 wp.array(cyl, dtype=t.V3, device=device), wp.array(cyl_off, dtype=wp.int32, device=device),
                 wp.array(np.ascontiguousarray(box[:, :3]), dtype=t.V3, device=device),
                 wp.array(np.ascontiguousarray(box[:, 3:]), dtype=t.V2, device=device),
                 wp.array(box_off, dtype=wp.int32, device=device), robots_per_env, scalar(robot_radius)],
-        outputs=[distance, normal],
+        outputs=[distance, normal] + ([kind] if with_kind else []),
         device=device,
     )  # fmt: skip
+    if with_kind:
+        return distance.numpy(), normal.numpy(), kind.numpy()
     return distance.numpy(), normal.numpy()
 
 
@@ -89,6 +94,28 @@ def test_nearest_distance_matches_reference(device, scalar):
     np.testing.assert_allclose(d, expected, atol=1e-5 if scalar is wp.float32 else 1e-12)
     np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-5)
     np.testing.assert_allclose(n[..., 2], 0.0)
+
+
+@pytest.mark.parametrize("scalar", [wp.float32, wp.float64])
+def test_kind_labels_the_nearest_obstacle(device, scalar):
+    """find_nearest_obstacle_kind: the same distance and normal as find_nearest_obstacle, plus 1 exactly where the
+    nearest surface is another robot's disc (0 for static geometry and for an environment with nothing)."""
+    rng = np.random.default_rng(5)
+    cylinders, boxes = _scene(rng)
+    steps, rpe = 3, 4
+    p_query = rng.uniform(-2.5, 2.5, size=(steps, 2 * rpe, 3))
+    p_others = p_query + rng.normal(scale=0.05, size=p_query.shape)
+    d0, n0 = _find(scalar, device, p_query, p_others, cylinders, boxes, rpe, 0.3)
+    d, n, kind = _find(scalar, device, p_query, p_others, cylinders, boxes, rpe, 0.3, with_kind=True)
+    np.testing.assert_array_equal(d, d0)
+    np.testing.assert_array_equal(n, n0)
+    _, expected = _reference(p_query, p_others, cylinders, boxes, rpe, 0.3, with_kind=True)
+    np.testing.assert_array_equal(kind, expected)
+    assert 0 < kind.sum() < kind.size  # the case has both kinds
+    # one robot alone in its environment with no geometry: nothing near, labelled static
+    _, _, kind = _find(scalar, device, p_query[:, :1], p_query[:, :1], [np.zeros((0, 3))], [np.zeros((0, 5))], 1,
+                       0.3, with_kind=True)  # fmt: skip
+    np.testing.assert_array_equal(kind, 0)
 
 
 def test_normal_is_the_distance_gradient():
